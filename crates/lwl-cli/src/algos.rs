@@ -1,0 +1,51 @@
+//! The learners `lwl` can drive, built by name from `--set key=value` pairs.
+
+use anyhow::{Result, bail};
+use lwl::Learner;
+use lwl::learner::ParamText;
+
+/// Names accepted by `--algo`.
+pub const ALGOS: &[&str] = &["lwpr"];
+
+/// Everything needed to build a learner.
+pub struct Spec<'a> {
+    pub algo: &'a str,
+    pub n_in: usize,
+    pub n_out: usize,
+    pub sets: &'a [(String, String)],
+    /// `norm_in` and `norm_out` from the training data, when `--normalize` is given.
+    pub normalization: Option<(Vec<f64>, Vec<f64>)>,
+    pub seed: u64,
+}
+
+fn join(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(",")
+}
+
+/// Applies normalisation first, then the user's `--set` pairs (which may override it).
+fn apply(params: &mut dyn ParamText, spec: &Spec<'_>) -> Result<()> {
+    if let Some((ni, no)) = &spec.normalization {
+        params.set_text("norm_in", &join(ni))?;
+        params.set_text("norm_out", &join(no))?;
+    }
+    for (k, v) in spec.sets {
+        params.set_text(k, v)?;
+    }
+    Ok(())
+}
+
+/// Builds the learner `spec.algo`.
+pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
+    match spec.algo {
+        // LWPR_ARM
+        other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
+    }
+}
+
+/// Parses `key=value`.
+pub fn parse_set(s: &str) -> std::result::Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_owned(), v.trim().to_owned())),
+        _ => Err(format!("expected key=value, got `{s}`")),
+    }
+}

@@ -1,0 +1,431 @@
+//! The distance metric of a receptive field, `D = MᵀM` with `M` upper triangular.
+//!
+//! Learning happens on `M` (so `D` stays positive semi-definite); `D` is kept alongside and
+//! refreshed after every change of `M`. A diagonal metric stores only the `n` diagonal
+//! entries, so its quadratic form costs `O(n)` and never touches an `n×n` matrix.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// A distance metric, diagonal or full.
+///
+/// ```
+/// use lwl::Metric;
+/// let m = Metric::diagonal(&[4.0, 9.0]).unwrap();
+/// assert_eq!(m.quad(&[1.0, 1.0]), 13.0);
+/// let f = Metric::full(&[4.0, 1.0, 1.0, 9.0], 2).unwrap();
+/// assert!((f.quad(&[1.0, 1.0]) - 15.0).abs() < 1e-12);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metric {
+    n: usize,
+    diag: bool,
+    /// Diagonal: the `n` entries `M_ii`. Full: `n×n` row-major, zero below the diagonal.
+    m: Vec<f64>,
+    /// Diagonal: the `n` entries `D_ii = M_ii²`. Full: `n×n` row-major, symmetric.
+    d: Vec<f64>,
+}
+
+impl Metric {
+    /// A diagonal metric from the diagonal of `D` (all entries must be positive and finite).
+    pub fn diagonal(d_diag: &[f64]) -> Result<Metric> {
+        if d_diag.is_empty() {
+            return Err(Error::invalid_param("init_d", "[]", "needs at least one entry"));
+        }
+        if let Some(v) = d_diag.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(Error::invalid_param(
+                "init_d",
+                v,
+                "diagonal entries must be finite and > 0",
+            ));
+        }
+        Ok(Metric {
+            n: d_diag.len(),
+            diag: true,
+            m: d_diag.iter().map(|v| v.sqrt()).collect(),
+            d: d_diag.to_vec(),
+        })
+    }
+
+    /// A full metric from a symmetric positive-definite `n×n` matrix `D` (row-major);
+    /// `M` is its Cholesky factor.
+    pub fn full(d: &[f64], n: usize) -> Result<Metric> {
+        if n == 0 || d.len() != n * n {
+            return Err(Error::DimensionMismatch { what: "init_d", expected: n * n, got: d.len() });
+        }
+        if let Some(v) = d.iter().find(|v| !v.is_finite()) {
+            return Err(Error::invalid_param("init_d", v, "entries must be finite"));
+        }
+        for i in 0..n {
+            for j in 0..i {
+                let (a, b) = (d[i * n + j], d[j * n + i]);
+                if (a - b).abs() > 1e-12 * (1.0 + a.abs().max(b.abs())) {
+                    return Err(Error::invalid_param("init_d", a, "matrix must be symmetric"));
+                }
+            }
+        }
+        let m = cholesky_upper(d, n)
+            .ok_or_else(|| Error::invalid_param("init_d", "matrix", "must be positive definite"))?;
+        let mut metric = Metric { n, diag: false, m, d: vec![0.0; n * n] };
+        metric.refresh_d();
+        Ok(metric)
+    }
+
+    /// `d0·I`, diagonal or full.
+    pub fn scaled_identity(n: usize, d0: f64, diag: bool) -> Result<Metric> {
+        let dd = vec![d0; n];
+        let m = Metric::diagonal(&dd)?;
+        Ok(if diag { m } else { m.to_full() })
+    }
+
+    /// The same metric in full storage.
+    pub fn to_full(&self) -> Metric {
+        if !self.diag {
+            return self.clone();
+        }
+        let n = self.n;
+        let mut m = vec![0.0; n * n];
+        for i in 0..n {
+            m[i * n + i] = self.m[i];
+        }
+        let mut out = Metric { n, diag: false, m, d: vec![0.0; n * n] };
+        out.refresh_d();
+        out
+    }
+
+    /// Input dimension.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Whether only the diagonal is stored and learned.
+    pub fn is_diagonal(&self) -> bool {
+        self.diag
+    }
+
+    /// The stored entries of `M` (see the struct docs for the layout).
+    pub fn m(&self) -> &[f64] {
+        &self.m
+    }
+
+    /// The stored entries of `D` (see the struct docs for the layout).
+    pub fn d(&self) -> &[f64] {
+        &self.d
+    }
+
+    /// Mutable access to `M`; call [`Metric::refresh_d`] afterwards.
+    pub fn m_mut(&mut self) -> &mut [f64] {
+        &mut self.m
+    }
+
+    /// `D_ij` for any `i, j`.
+    #[inline]
+    pub fn d_at(&self, i: usize, j: usize) -> f64 {
+        if self.diag { if i == j { self.d[i] } else { 0.0 } } else { self.d[i * self.n + j] }
+    }
+
+    /// Recomputes `D = MᵀM` after `M` changed.
+    pub fn refresh_d(&mut self) {
+        let n = self.n;
+        if self.diag {
+            for (d, m) in self.d.iter_mut().zip(&self.m) {
+                *d = m * m;
+            }
+            return;
+        }
+        for i in 0..n {
+            for j in i..n {
+                // (MᵀM)_ij = Σ_k M_ki M_kj, with M_ki = 0 for k > i.
+                let mut s = 0.0;
+                for k in 0..=i.min(j) {
+                    s += self.m[k * n + i] * self.m[k * n + j];
+                }
+                self.d[i * n + j] = s;
+                self.d[j * n + i] = s;
+            }
+        }
+    }
+
+    /// The quadratic form `dxᵀ D dx`.
+    #[inline]
+    pub fn quad(&self, dx: &[f64]) -> f64 {
+        self.quad_limited(dx, f64::INFINITY)
+    }
+
+    /// The quadratic form `dxᵀ D dx`, or any value `> limit` as soon as the partial sum
+    /// proves it exceeds `limit` (the sum of squares of `M dx` only grows).
+    #[inline]
+    pub fn quad_limited(&self, dx: &[f64], limit: f64) -> f64 {
+        debug_assert_eq!(dx.len(), self.n);
+        if self.diag {
+            let mut q = 0.0;
+            for (d, x) in self.d.iter().zip(dx) {
+                q += d * x * x;
+            }
+            return q;
+        }
+        let n = self.n;
+        let mut q = 0.0;
+        for k in 0..n {
+            let row = &self.m[k * n + k..k * n + n];
+            let mut s = 0.0;
+            for (a, x) in row.iter().zip(&dx[k..]) {
+                s += a * x;
+            }
+            q += s * s;
+            if q > limit {
+                return q;
+            }
+        }
+        q
+    }
+
+    /// `out = M dx` (length `n`).
+    pub fn m_times(&self, dx: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        if self.diag {
+            for i in 0..n {
+                out[i] = self.m[i] * dx[i];
+            }
+            return;
+        }
+        for k in 0..n {
+            let mut s = 0.0;
+            for l in k..n {
+                s += self.m[k * n + l] * dx[l];
+            }
+            out[k] = s;
+        }
+    }
+
+    /// `out = D v` (length `n`).
+    pub fn d_times(&self, v: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        if self.diag {
+            for i in 0..n {
+                out[i] = self.d[i] * v[i];
+            }
+            return;
+        }
+        for i in 0..n {
+            let row = &self.d[i * n..i * n + n];
+            out[i] = row.iter().zip(v).map(|(a, b)| a * b).sum();
+        }
+    }
+
+    /// `ln det D = 2 Σ ln |M_ii|` (exact, because `M` is triangular).
+    pub fn log_det(&self) -> f64 {
+        let n = self.n;
+        (0..n)
+            .map(|i| if self.diag { self.m[i] } else { self.m[i * n + i] })
+            .map(|v| 2.0 * v.abs().ln())
+            .sum()
+    }
+
+    /// `Σ_ij D_ij²`, the penalty of the cost functions.
+    pub fn sum_sq(&self) -> f64 {
+        self.d.iter().map(|v| v * v).sum()
+    }
+
+    /// `∂(Σ_ij D_ij²)/∂M_kl = 4 (M D)_kl` for the learned entries (diagonal, or `k ≤ l`),
+    /// written into `out` in the layout of [`Metric::m`].
+    pub fn dsum_sq_dm(&self, out: &mut [f64]) {
+        let n = self.n;
+        if self.diag {
+            for i in 0..n {
+                out[i] = 4.0 * self.m[i] * self.d[i];
+            }
+            return;
+        }
+        for k in 0..n {
+            for l in 0..n {
+                out[k * n + l] = if l < k {
+                    0.0
+                } else {
+                    4.0 * (k..n).map(|j| self.m[k * n + j] * self.d[j * n + l]).sum::<f64>()
+                };
+            }
+        }
+    }
+
+    /// `∂²(Σ_ij D_ij²)/∂M_kl² = 4 (D_ll + Σ_j M_kj² + M_kl²)` for the learned entries.
+    pub fn d2sum_sq_dm2(&self, out: &mut [f64]) {
+        let n = self.n;
+        if self.diag {
+            for i in 0..n {
+                out[i] = 12.0 * self.d[i];
+            }
+            return;
+        }
+        for k in 0..n {
+            let row_sq: f64 = (k..n).map(|j| self.m[k * n + j].powi(2)).sum();
+            for l in 0..n {
+                out[k * n + l] = if l < k {
+                    0.0
+                } else {
+                    4.0 * (self.d[l * n + l] + row_sq + self.m[k * n + l].powi(2))
+                };
+            }
+        }
+    }
+
+    /// `∂q/∂M_kl` for `q = dxᵀ D dx`: `2 dx_l (M dx)_k`, given `mdx = M dx`.
+    #[inline]
+    pub fn dq_dm(&self, dx: &[f64], mdx: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        if self.diag {
+            for i in 0..n {
+                out[i] = 2.0 * dx[i] * mdx[i];
+            }
+            return;
+        }
+        for k in 0..n {
+            for l in 0..n {
+                out[k * n + l] = if l < k { 0.0 } else { 2.0 * dx[l] * mdx[k] };
+            }
+        }
+    }
+
+    /// Number of stored entries of `M` (and of the gradient buffers).
+    pub fn storage_len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Whether stored index `idx` is a learned entry (diagonal, or upper triangle).
+    #[inline]
+    pub fn is_learned(&self, idx: usize) -> bool {
+        self.diag || idx % self.n >= idx / self.n
+    }
+
+    /// `(k, l)` of stored index `idx`.
+    #[inline]
+    pub fn index_kl(&self, idx: usize) -> (usize, usize) {
+        if self.diag { (idx, idx) } else { (idx / self.n, idx % self.n) }
+    }
+
+    /// Largest `|M_kl|`.
+    pub fn max_abs_m(&self) -> f64 {
+        self.m.iter().fold(0.0, |a, b| a.max(b.abs()))
+    }
+}
+
+/// Upper-triangular `M` with `MᵀM = D`, or `None` when `D` is not positive definite.
+fn cholesky_upper(d: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut m = vec![0.0; n * n];
+    for i in 0..n {
+        for j in i..n {
+            let mut s = d[i * n + j];
+            for k in 0..i {
+                s -= m[k * n + i] * m[k * n + j];
+            }
+            if i == j {
+                if !(s > 0.0) {
+                    return None;
+                }
+                m[i * n + i] = s.sqrt();
+            } else {
+                m[i * n + j] = s / m[i * n + i];
+            }
+        }
+    }
+    Some(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_full(n: usize, seed: u64) -> Metric {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut metric = Metric::scaled_identity(n, 1.0, false).unwrap();
+        for k in 0..n {
+            for l in k..n {
+                metric.m_mut()[k * n + l] = if k == l { 1.0 + next() } else { next() };
+            }
+        }
+        metric.refresh_d();
+        metric
+    }
+
+    #[test]
+    fn cholesky_round_trip() {
+        let a = random_full(4, 3);
+        let b = Metric::full(a.d(), 4).unwrap();
+        for (x, y) in a.m().iter().zip(b.m()) {
+            assert!((x.abs() - y.abs()).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn quad_limited_never_understates() {
+        let m = random_full(5, 9);
+        let dx = [0.3, -1.0, 0.5, 2.0, -0.1];
+        let q = m.quad(&dx);
+        assert!(m.quad_limited(&dx, q / 2.0) > q / 2.0);
+        assert_eq!(m.quad_limited(&dx, f64::INFINITY), q);
+        let mut mdx = [0.0; 5];
+        m.m_times(&dx, &mut mdx);
+        assert!((mdx.iter().map(|v| v * v).sum::<f64>() - q).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        for diag in [true, false] {
+            let n = 3;
+            let base =
+                if diag { Metric::diagonal(&[1.5, 0.7, 2.2]).unwrap() } else { random_full(n, 5) };
+            let dx = [0.4, -0.3, 0.8];
+            let len = base.storage_len();
+            let (mut g_pen, mut h_pen, mut g_q, mut mdx) =
+                (vec![0.0; len], vec![0.0; len], vec![0.0; len], [0.0; 3]);
+            base.dsum_sq_dm(&mut g_pen);
+            base.d2sum_sq_dm2(&mut h_pen);
+            base.m_times(&dx, &mut mdx);
+            base.dq_dm(&dx, &mdx, &mut g_q);
+            for idx in 0..len {
+                if !base.is_learned(idx) {
+                    continue;
+                }
+                let h = 1e-5;
+                let eval = |delta: f64| {
+                    let mut m = base.clone();
+                    m.m_mut()[idx] += delta;
+                    m.refresh_d();
+                    (m.sum_sq(), m.quad(&dx))
+                };
+                let (p1, q1) = eval(h);
+                let (p0, q0) = eval(-h);
+                let (pc, _) = eval(0.0);
+                assert!(
+                    ((p1 - p0) / (2.0 * h) - g_pen[idx]).abs() < 1e-5 * (1.0 + g_pen[idx].abs())
+                );
+                assert!(((q1 - q0) / (2.0 * h) - g_q[idx]).abs() < 1e-6);
+                let fd2 = (p1 - 2.0 * pc + p0) / (h * h);
+                assert!(
+                    (fd2 - h_pen[idx]).abs() < 1e-3 * (1.0 + h_pen[idx].abs()),
+                    "{fd2} {}",
+                    h_pen[idx]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn log_det_matches_product() {
+        let m = Metric::diagonal(&[2.0, 3.0]).unwrap();
+        assert!((m.log_det() - 6f64.ln()).abs() < 1e-12);
+        assert!((m.to_full().log_det() - 6f64.ln()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rejects_bad_matrices() {
+        assert!(Metric::diagonal(&[1.0, 0.0]).is_err());
+        assert!(Metric::full(&[1.0, 2.0, 2.0, 1.0], 2).is_err());
+        assert!(Metric::full(&[1.0, 0.5, 0.0, 1.0], 2).is_err());
+        assert!(Metric::full(&[1.0, f64::NAN, f64::NAN, 1.0], 2).is_err());
+    }
+}
