@@ -108,6 +108,8 @@ pub struct Report {
     pub update_us: f64,
     pub predict_us: f64,
     pub curve: Vec<CurvePoint>,
+    /// Learner-specific figures (see `Learner::diagnostics`).
+    pub diagnostics: std::collections::BTreeMap<String, f64>,
 }
 
 /// Where training samples come from.
@@ -363,6 +365,7 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
         update_us: spent.as_secs_f64() * 1e6 / presentations.max(1) as f64,
         predict_us,
         curve,
+        diagnostics: model.diagnostics().into_iter().collect(),
     })
 }
 

@@ -28,6 +28,10 @@ pub trait Learner: Send + Sync {
     fn mean_projections(&self) -> Option<f64> {
         None
     }
+    /// Learner-specific figures for reports (e.g. the selected bandwidth `h`).
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
 }
 
 /// Setting parameters by their documented names from text, as `lwl eval --set key=value`
