@@ -37,7 +37,11 @@ fn apply(params: &mut dyn ParamText, spec: &Spec<'_>) -> Result<()> {
 /// Builds the learner `spec.algo`.
 pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
     match spec.algo {
-        // LWPR_ARM
+        "lwpr" => {
+            let mut p = lwl::LwprParams::new(spec.n_in, spec.n_out);
+            apply(&mut p, spec)?;
+            Ok(Box::new(p.build()?))
+        }
         other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
     }
 }

@@ -1,0 +1,320 @@
+//! One LWPR receptive field: its kernel, and the incremental locally weighted PLS regression
+//! of Humanoids Table 2 (normalised projections, forgetting factor λ).
+
+use crate::metric::Metric;
+use serde::{Deserialize, Serialize};
+
+/// One projection direction of a field's local PLS model, with the memory terms of the
+/// regression (Table 2) and of the leave-one-out statistics (Table 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Projection {
+    /// `u_r` (unnormalised: `u ← λu + w z res`); the projection uses `u/‖u‖`.
+    pub(crate) u: Vec<f64>,
+    /// `‖u_r‖`, cached.
+    pub(crate) u_norm: f64,
+    /// `SZ_r`.
+    pub(crate) sz: Vec<f64>,
+    /// `p_r = SZ_r / SS_r`, the regression of the inputs on `s_r`.
+    pub(crate) p: Vec<f64>,
+    /// `SS_r`.
+    pub(crate) ss: f64,
+    /// `SR_r`.
+    pub(crate) sr: f64,
+    /// `β_r = SR_r / SS_r`.
+    pub(crate) beta: f64,
+    /// `MSE_r` trace: forgetting sum of `w res_(r+1)²`.
+    pub(crate) sse: f64,
+    /// Forgetting sum of weights since the projection exists.
+    pub(crate) w_sum: f64,
+    /// Forgetting count of updates since the projection exists.
+    pub(crate) n_data: f64,
+    /// Forgetting sum of weights since the leave-one-out statistics started.
+    pub(crate) stat_w: f64,
+    /// `E_r`: forgetting sum of `w e_cv²`.
+    pub(crate) e: f64,
+    /// `H_r`.
+    pub(crate) h: f64,
+    /// `R_r`.
+    pub(crate) r: f64,
+    /// `T_r` (length `n`).
+    pub(crate) t: Vec<f64>,
+    /// `C_r` (length `n`).
+    pub(crate) c: Vec<f64>,
+}
+
+impl Projection {
+    fn new(n: usize, init_s2: f64) -> Self {
+        Projection {
+            u: vec![0.0; n],
+            u_norm: 0.0,
+            sz: vec![0.0; n],
+            p: vec![0.0; n],
+            ss: init_s2,
+            sr: 0.0,
+            beta: 0.0,
+            sse: 0.0,
+            w_sum: 0.0,
+            n_data: 0.0,
+            stat_w: 0.0,
+            e: 0.0,
+            h: 0.0,
+            r: 0.0,
+            t: vec![0.0; n],
+            c: vec![0.0; n],
+        }
+    }
+
+    /// Weighted mean squared residual after this projection.
+    pub(crate) fn mse(&self) -> f64 {
+        if self.w_sum > 0.0 { self.sse / self.w_sum } else { 0.0 }
+    }
+
+    /// `s = z·u/‖u‖` (0 while `u` is still zero).
+    #[inline]
+    pub(crate) fn project(&self, z: &[f64]) -> f64 {
+        if self.u_norm > 0.0 { dot(z, &self.u) / self.u_norm } else { 0.0 }
+    }
+}
+
+/// A receptive field of one output dimension (normalised units throughout).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Field {
+    /// Centre `c`.
+    pub(crate) c: Vec<f64>,
+    /// Distance metric `D = MᵀM`.
+    pub(crate) metric: Metric,
+    /// Learning rate of each stored entry of `M`.
+    pub(crate) alpha: Vec<f64>,
+    /// IDBD trace `h` of each stored entry of `M` (empty without `meta`).
+    pub(crate) meta_h: Vec<f64>,
+    /// Forgetting factor λ of this field.
+    pub(crate) lambda: f64,
+    /// `W`: forgetting sum of weights (for the means).
+    pub(crate) w_sum: f64,
+    /// Forgetting count of updates.
+    pub(crate) n_data: f64,
+    /// Weighted mean of the inputs, `x_0`.
+    pub(crate) x0: Vec<f64>,
+    /// Weighted mean of the output, `β_0`.
+    pub(crate) beta0: f64,
+    /// Forgetting sums of `w e²` and `w e_cv²` of the last projection (transient detection).
+    pub(crate) sum_e2: f64,
+    /// See `sum_e2`.
+    pub(crate) sum_e_cv2: f64,
+    /// The PLS projections.
+    pub(crate) proj: Vec<Projection>,
+    /// Whether the field has seen enough data to take part in predictions.
+    pub(crate) trustworthy: bool,
+}
+
+/// Per-update intermediate values the distance-metric update needs (preallocated).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub(crate) struct Trace {
+    /// `z_(r-1)` for each projection, `r × n`.
+    pub z: Vec<f64>,
+    /// `s_r`.
+    pub s: Vec<f64>,
+    /// `res_r` (residual before projection `r`); `res[R]` is the final residual.
+    pub res: Vec<f64>,
+    /// Working vector of length `n`.
+    pub work: Vec<f64>,
+}
+
+impl Trace {
+    pub fn new(n: usize, max_proj: usize) -> Self {
+        Trace {
+            z: vec![0.0; n * max_proj],
+            s: vec![0.0; max_proj],
+            res: vec![0.0; max_proj + 1],
+            work: vec![0.0; n],
+        }
+    }
+}
+
+impl Field {
+    /// A new field at `c` with metric `metric` and `n_proj` projections.
+    pub(crate) fn new(
+        c: &[f64],
+        metric: Metric,
+        n_proj: usize,
+        init_alpha: f64,
+        meta: bool,
+        init_lambda: f64,
+        init_s2: f64,
+    ) -> Self {
+        let n = c.len();
+        let len = metric.storage_len();
+        Field {
+            c: c.to_vec(),
+            alpha: (0..len).map(|i| if metric.is_learned(i) { init_alpha } else { 0.0 }).collect(),
+            meta_h: if meta { vec![0.0; len] } else { Vec::new() },
+            metric,
+            lambda: init_lambda,
+            w_sum: 0.0,
+            n_data: 0.0,
+            x0: vec![0.0; n],
+            beta0: 0.0,
+            sum_e2: 0.0,
+            sum_e_cv2: 0.0,
+            proj: (0..n_proj).map(|_| Projection::new(n, init_s2)).collect(),
+            trustworthy: false,
+        }
+    }
+
+    /// Number of projections.
+    pub(crate) fn n_proj(&self) -> usize {
+        self.proj.len()
+    }
+
+    /// Projections used for prediction: the newest only once it has seen more than
+    /// `2·n_in` samples.
+    #[inline]
+    pub(crate) fn n_used(&self) -> usize {
+        let r = self.proj.len();
+        if r > 1 && self.proj[r - 1].n_data <= 2.0 * self.c.len() as f64 { r - 1 } else { r }
+    }
+
+    /// Updates the means and the PLS regression with sample `(x, y)` of weight `w`
+    /// (Humanoids Table 2), recording in `trace` what the metric update needs.
+    pub(crate) fn update_regression(&mut self, x: &[f64], y: f64, w: f64, trace: &mut Trace) {
+        let n = self.c.len();
+        let lam = self.lambda;
+        let w_new = lam * self.w_sum + w;
+        let keep = lam * self.w_sum / w_new;
+        let take = w / w_new;
+        for (m, xi) in self.x0.iter_mut().zip(x) {
+            *m = keep * *m + take * xi;
+        }
+        self.beta0 = keep * self.beta0 + take * y;
+        self.w_sum = w_new;
+        self.n_data = lam * self.n_data + 1.0;
+
+        let z = &mut trace.work;
+        for i in 0..n {
+            z[i] = x[i] - self.x0[i];
+        }
+        let mut res = y - self.beta0;
+        for (r, pj) in self.proj.iter_mut().enumerate() {
+            trace.z[r * n..(r + 1) * n].copy_from_slice(z);
+            trace.res[r] = res;
+            let wres = w * res;
+            let mut norm2 = 0.0;
+            for (u, zi) in pj.u.iter_mut().zip(z.iter()) {
+                *u = lam * *u + wres * zi;
+                norm2 += *u * *u;
+            }
+            pj.u_norm = norm2.sqrt();
+            let s = pj.project(z);
+            pj.ss = lam * pj.ss + w * s * s;
+            pj.sr = lam * pj.sr + w * s * res;
+            pj.beta = pj.sr / pj.ss;
+            let res_next = res - s * pj.beta;
+            pj.sse = lam * pj.sse + w * res_next * res_next;
+            let ws = w * s;
+            let inv_ss = 1.0 / pj.ss;
+            for i in 0..n {
+                pj.sz[i] = lam * pj.sz[i] + ws * z[i];
+                pj.p[i] = pj.sz[i] * inv_ss;
+                z[i] -= s * pj.p[i];
+            }
+            pj.w_sum = lam * pj.w_sum + w;
+            pj.n_data = lam * pj.n_data + 1.0;
+            trace.s[r] = s;
+            res = res_next;
+        }
+        trace.res[self.proj.len()] = res;
+        self.trustworthy = self.n_data > 2.0 * n as f64;
+    }
+
+    /// The local model's prediction at `x` with the first `r_used` projections; `z` is a
+    /// working vector of length `n`. Calls `each(r, s_r)` for every projection used.
+    #[inline]
+    pub(crate) fn predict_local(
+        &self,
+        x: &[f64],
+        r_used: usize,
+        z: &mut [f64],
+        mut each: impl FnMut(usize, f64),
+    ) -> f64 {
+        for i in 0..z.len() {
+            z[i] = x[i] - self.x0[i];
+        }
+        let mut y = self.beta0;
+        for (r, pj) in self.proj[..r_used].iter().enumerate() {
+            let s = pj.project(z);
+            y += pj.beta * s;
+            each(r, s);
+            if r + 1 < r_used {
+                for (zi, pi) in z.iter_mut().zip(&pj.p) {
+                    *zi -= s * pi;
+                }
+            }
+        }
+        y
+    }
+
+    /// The gradient `dy_k/dx` of the local model (first `r_used` projections), written to
+    /// `slope`; `g` is scratch of length `r_used · n`.
+    ///
+    /// With `s_r = û_rᵀ z_(r−1)` and `z_r = z_(r−1) − s_r p_r`, the gradients `g_r = ds_r/dx`
+    /// obey `g_r = û_r − Σ_(j<r) (p_j·û_r) g_j`, and `dy/dx = Σ_r β_r g_r`.
+    pub(crate) fn local_slope(&self, r_used: usize, g: &mut [f64], slope: &mut [f64]) {
+        let n = self.c.len();
+        slope.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..r_used {
+            let pj = &self.proj[r];
+            let inv = if pj.u_norm > 0.0 { 1.0 / pj.u_norm } else { 0.0 };
+            let (done, rest) = g.split_at_mut(r * n);
+            let gr = &mut rest[..n];
+            for i in 0..n {
+                gr[i] = pj.u[i] * inv;
+            }
+            for j in 0..r {
+                let pu = dot(&self.proj[j].p, &pj.u) * inv;
+                let gj = &done[j * n..(j + 1) * n];
+                for i in 0..n {
+                    gr[i] -= pu * gj[i];
+                }
+            }
+            for i in 0..n {
+                slope[i] += pj.beta * gr[i];
+            }
+        }
+    }
+
+    /// Adds a projection when the newest one still reduced the error by the ratio
+    /// `add_threshold` and has seen almost as many samples (99 %) as the first; returns
+    /// whether it did.
+    pub(crate) fn maybe_add_projection(
+        &mut self,
+        max_proj: usize,
+        add_threshold: f64,
+        init_s2: f64,
+    ) -> bool {
+        let r = self.proj.len();
+        if r >= max_proj || r < 2 || !self.trustworthy {
+            return false;
+        }
+        let (last, prev) = (&self.proj[r - 1], &self.proj[r - 2]);
+        if last.n_data > 0.99 * self.proj[0].n_data && last.mse() < add_threshold * prev.mse() {
+            self.proj.push(Projection::new(self.c.len(), init_s2));
+            return true;
+        }
+        false
+    }
+
+    /// Moves λ toward `final_lambda`.
+    pub(crate) fn anneal_lambda(&mut self, tau: f64, final_lambda: f64) {
+        self.lambda = tau * self.lambda + (1.0 - tau) * final_lambda;
+    }
+}
+
+/// Dot product.
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        s += x * y;
+    }
+    s
+}

@@ -1,0 +1,188 @@
+//! LWPR distance-metric learning: the stochastic leave-one-out gradient of Humanoids
+//! Table 3 (with the `T` and `C` memory terms of the projection directions), the penalty
+//! `γ/n Σ D_ij²`, optional IDBD learning rates (Constructive paper appendix 8.2), and the
+//! safeguards that keep a young or unlucky field from being destroyed by one step.
+
+use super::field::{Field, Trace, dot};
+use super::params::LwprParams;
+use crate::kernel::Kernel;
+use serde::{Deserialize, Serialize};
+
+/// Scratch buffers of the metric update, sized once per model.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub(crate) struct MetricScratch {
+    mdx: Vec<f64>,
+    dq: Vec<f64>,
+    pen: Vec<f64>,
+    pen2: Vec<f64>,
+    a: Vec<f64>,
+}
+
+impl MetricScratch {
+    pub fn new(n: usize, storage: usize) -> Self {
+        MetricScratch {
+            mdx: vec![0.0; n],
+            dq: vec![0.0; storage],
+            pen: vec![0.0; storage],
+            pen2: vec![0.0; storage],
+            a: vec![0.0; n],
+        }
+    }
+}
+
+/// Leverage above which a sample's leave-one-out residual is not trusted (the denominator
+/// `1 − w h` would blow it up); such a sample updates no statistics of that projection.
+const MAX_LEVERAGE: f64 = 0.99;
+/// Bounds of the IDBD log learning rates.
+const LOG_ALPHA_MIN: f64 = -10.0;
+const LOG_ALPHA_MAX: f64 = 10.0;
+
+/// `Σ_i ∂J_1,r/∂w` and (for IDBD) `Σ_i ∂²J_1,r/∂w²` summed over the projections.
+struct CostDerivatives {
+    dj_dw: f64,
+    d2j_dw2: f64,
+    active: bool,
+}
+
+impl Field {
+    /// Updates the leave-one-out statistics of every projection (Table 3) and returns the
+    /// derivatives of the cost with respect to the weight of the current sample.
+    fn loo_statistics(&mut self, w: f64, trace: &Trace, a: &mut [f64]) -> CostDerivatives {
+        let n = self.c.len();
+        let lam = self.lambda;
+        let n_proj = self.proj.len();
+        let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
+        for r in 0..n_proj {
+            let pj = &mut self.proj[r];
+            let s = trace.s[r];
+            let res_r = trace.res[r];
+            let e = trace.res[r + 1];
+            let z = &trace.z[r * n..(r + 1) * n];
+            let p_inv = 1.0 / pj.ss;
+            let h = p_inv * s * s;
+            let lev = w * h;
+            // Statistics start once the projection has seen more samples than inputs.
+            if pj.n_data <= n as f64 || lev >= MAX_LEVERAGE {
+                continue;
+            }
+            let one_minus = 1.0 - lev;
+            let e_cv = e / one_minus;
+            let (h_old, r_old) = (pj.h, pj.r);
+            pj.stat_w = lam * pj.stat_w + w;
+            pj.e = lam * pj.e + w * e_cv * e_cv;
+            pj.h = lam * pj.h + w * e_cv * s / one_minus;
+            pj.r = lam * pj.r + w * w * s * s * e_cv * e_cv / one_minus;
+            let t_coef = w * (2.0 * w * e_cv * e_cv * s * p_inv - e_cv * pj.beta) / one_minus;
+            for i in 0..n {
+                pj.t[i] = lam * pj.t[i] + t_coef * z[i];
+                pj.c[i] = lam * pj.c[i] + w * s * z[i];
+            }
+            if r + 1 == n_proj {
+                self.sum_e2 = lam * self.sum_e2 + w * e * e;
+                self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
+            }
+            let big_w = pj.stat_w;
+            let ps = p_inv * s;
+            let mut dj = e_cv * e_cv / big_w
+                - 2.0 * ps * e * h_old / big_w
+                - 2.0 * ps * ps * r_old / big_w
+                - pj.e / (big_w * big_w);
+            // Dependence of the projection direction û on w: du/dw = z res_r and
+            // dû/du = (I − ûûᵀ)/‖u‖.
+            if pj.u_norm > 0.0 {
+                let inv = 1.0 / pj.u_norm;
+                let uz = dot(&pj.u, z) * inv;
+                for i in 0..n {
+                    a[i] = pj.t[i] - 2.0 * pj.r * p_inv * pj.c[i];
+                }
+                let mut av = 0.0;
+                for i in 0..n {
+                    av += a[i] * (z[i] - pj.u[i] * inv * uz);
+                }
+                dj += av * res_r / (big_w * pj.u_norm);
+            }
+            out.dj_dw += dj;
+            // Second derivative: the scalar (per-projection) form of Constructive eq. 27.
+            let d2 = -e_cv * e_cv / (big_w * big_w)
+                - 2.0 / big_w * ((-1.0 / big_w - 2.0 * p_inv * s * s) * ps * e * h_old)
+                + 2.0 / big_w * e * e * h
+                - 1.0 / (big_w * big_w) * (e_cv * e_cv - 2.0 * ps * e * h_old)
+                + 2.0 * pj.e / (big_w * big_w * big_w);
+            out.d2j_dw2 += d2;
+            out.active = true;
+        }
+        out
+    }
+
+    /// Leave-one-out statistics and, if enabled and the field is old enough, one gradient
+    /// step on `M`. `dx = x − c` and `q = dxᵀ D dx` for the current sample.
+    pub(crate) fn update_metric(
+        &mut self,
+        w: f64,
+        q: f64,
+        dx: &[f64],
+        p: &LwprParams,
+        trace: &Trace,
+        buf: &mut MetricScratch,
+    ) {
+        let n = self.c.len();
+        let deriv = self.loo_statistics(w, trace, &mut buf.a);
+        if !p.update_d
+            || !deriv.active
+            || self.n_data <= 2.0 * n as f64
+            || self.proj[0].stat_w <= 0.0
+        {
+            return;
+        }
+        // While the field is young its leave-one-out errors are far larger than its fitting
+        // errors; scaling the step by (fit/cv)^4 lets the statistics settle first.
+        let transient = (self.sum_e2 / (self.sum_e_cv2 + 1e-10)).powi(4).min(1.0);
+        let kernel: Kernel = p.kernel;
+        let dw_dq = kernel.dweight_dq(q, w);
+        let d2w_dq2 = kernel.d2weight_dq2(q, w);
+        self.metric.m_times(dx, &mut buf.mdx);
+        self.metric.dq_dm(dx, &buf.mdx, &mut buf.dq);
+        self.metric.dsum_sq_dm(&mut buf.pen);
+        if p.meta {
+            self.metric.d2sum_sq_dm2(&mut buf.pen2);
+        }
+        let pen_scale = w / self.proj[0].stat_w * p.penalty / n as f64;
+        let max_step = 0.1 * self.metric.max_abs_m();
+        let len = self.metric.storage_len();
+        for idx in 0..len {
+            if !self.metric.is_learned(idx) {
+                continue;
+            }
+            let dw = dw_dq * buf.dq[idx];
+            let g = transient * (deriv.dj_dw * dw + pen_scale * buf.pen[idx]);
+            if !g.is_finite() {
+                continue;
+            }
+            if p.meta {
+                let (_, l) = self.metric.index_kl(idx);
+                let d2w = d2w_dq2 * buf.dq[idx] * buf.dq[idx] + dw_dq * 2.0 * dx[l] * dx[l];
+                let g2 = transient
+                    * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * buf.pen2[idx]);
+                let log_alpha = (self.alpha[idx].ln() - p.meta_rate * g * self.meta_h[idx])
+                    .clamp(LOG_ALPHA_MIN, LOG_ALPHA_MAX);
+                self.alpha[idx] = log_alpha.exp();
+                let step = self.alpha[idx] * g;
+                if step.abs() > max_step {
+                    self.alpha[idx] *= 0.5;
+                    continue;
+                }
+                self.metric.m_mut()[idx] -= step;
+                let decay = (1.0 - self.alpha[idx] * g2).max(0.0);
+                self.meta_h[idx] = self.meta_h[idx] * decay - step;
+            } else {
+                let step = self.alpha[idx] * g;
+                if step.abs() > max_step {
+                    self.alpha[idx] *= 0.5;
+                    continue;
+                }
+                self.metric.m_mut()[idx] -= step;
+            }
+        }
+        self.metric.refresh_d();
+    }
+}
