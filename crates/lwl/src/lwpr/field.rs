@@ -43,7 +43,7 @@ pub struct Projection {
 }
 
 impl Projection {
-    fn new(n: usize, init_s2: f64) -> Self {
+    pub(crate) fn new(n: usize, init_s2: f64) -> Self {
         Projection {
             u: vec![0.0; n],
             u_norm: 0.0,

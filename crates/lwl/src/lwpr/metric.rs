@@ -44,10 +44,40 @@ struct CostDerivatives {
     active: bool,
 }
 
+/// `∂J_1,r/∂û`, the gradient of a projection's leave-one-out cost
+/// `J = (1/W) Σ_i w_i e_cv,i²` with respect to its (unit) direction `û`, written to `out`.
+///
+/// With `s_i = ûᵀz_i`, `P = 1/SS`, `β = SR/SS` and `e_cv,i = (res_i − β s_i)/(1 − w_i P s_i²)`:
+/// `∂J/∂û = (1/W) [2T − 4 R P² C − 2 H P (u − 2βC)]`, where `T`, `R`, `C`, `H` are the memory
+/// terms of Table 3 and `u = Σ w z res`. The first two terms are the paper's `[T − 2RPC]`
+/// up to the factor 2 and the square on `P` that the units require (`RPC` alone has units
+/// of `SS` times those of `T`); the third is the path through `β`, which the paper drops
+/// because `H ≈ 0` near the least-squares solution and which costs nothing to keep.
+pub(crate) fn cost_gradient_wrt_direction(
+    pj: &super::field::Projection,
+    p_inv: f64,
+    big_w: f64,
+    out: &mut [f64],
+) {
+    let n = out.len();
+    for i in 0..n {
+        out[i] = (2.0 * pj.t[i]
+            - 4.0 * pj.r * p_inv * p_inv * pj.c[i]
+            - 2.0 * pj.h * p_inv * (pj.u[i] - 2.0 * pj.beta * pj.c[i]))
+            / big_w;
+    }
+}
+
 impl Field {
     /// Updates the leave-one-out statistics of every projection (Table 3) and returns the
     /// derivatives of the cost with respect to the weight of the current sample.
-    fn loo_statistics(&mut self, w: f64, trace: &Trace, a: &mut [f64]) -> CostDerivatives {
+    fn loo_statistics(
+        &mut self,
+        w: f64,
+        trace: &Trace,
+        direction_terms: bool,
+        a: &mut [f64],
+    ) -> CostDerivatives {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
@@ -88,18 +118,16 @@ impl Field {
                 - 2.0 * ps * ps * r_old / big_w
                 - pj.e / (big_w * big_w);
             // Dependence of the projection direction û on w: du/dw = z res_r and
-            // dû/du = (I − ûûᵀ)/‖u‖.
-            if pj.u_norm > 0.0 {
+            // dû/du = (I − ûûᵀ)/‖u‖ (Table 3's last term; see `cost_gradient_wrt_direction`).
+            if direction_terms && pj.u_norm > 0.0 {
                 let inv = 1.0 / pj.u_norm;
+                cost_gradient_wrt_direction(pj, p_inv, big_w, a);
                 let uz = dot(&pj.u, z) * inv;
-                for i in 0..n {
-                    a[i] = pj.t[i] - 2.0 * pj.r * p_inv * pj.c[i];
-                }
                 let mut av = 0.0;
                 for i in 0..n {
                     av += a[i] * (z[i] - pj.u[i] * inv * uz);
                 }
-                dj += av * res_r / (big_w * pj.u_norm);
+                dj += av * res_r * inv;
             }
             out.dj_dw += dj;
             // Second derivative: the scalar (per-projection) form of Constructive eq. 27.
@@ -126,7 +154,7 @@ impl Field {
         buf: &mut MetricScratch,
     ) {
         let n = self.c.len();
-        let deriv = self.loo_statistics(w, trace, &mut buf.a);
+        let deriv = self.loo_statistics(w, trace, p.direction_terms, &mut buf.a);
         if !p.update_d
             || !deriv.active
             || self.n_data <= 2.0 * n as f64
@@ -184,5 +212,83 @@ impl Field {
             }
         }
         self.metric.refresh_d();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::field::Projection;
+    use super::*;
+
+    /// Batch leave-one-out cost of one projection along direction `u_hat` (λ = 1).
+    fn batch_cost(u_hat: &[f64], z: &[Vec<f64>], res: &[f64], w: &[f64]) -> f64 {
+        let s: Vec<f64> = z.iter().map(|zi| dot(u_hat, zi)).collect();
+        let ss: f64 = (0..w.len()).map(|i| w[i] * s[i] * s[i]).sum();
+        let sr: f64 = (0..w.len()).map(|i| w[i] * s[i] * res[i]).sum();
+        let beta = sr / ss;
+        let big_w: f64 = w.iter().sum();
+        (0..w.len())
+            .map(|i| w[i] * ((res[i] - beta * s[i]) / (1.0 - w[i] * s[i] * s[i] / ss)).powi(2))
+            .sum::<f64>()
+            / big_w
+    }
+
+    /// The memory terms of Table 3 accumulated in batch along `u_hat`.
+    fn batch_projection(
+        u_hat: &[f64],
+        z: &[Vec<f64>],
+        res: &[f64],
+        w: &[f64],
+    ) -> (Projection, f64, f64) {
+        let n = u_hat.len();
+        let mut pj = Projection::new(n, 0.0);
+        let s: Vec<f64> = z.iter().map(|zi| dot(u_hat, zi)).collect();
+        pj.ss = (0..w.len()).map(|i| w[i] * s[i] * s[i]).sum();
+        pj.sr = (0..w.len()).map(|i| w[i] * s[i] * res[i]).sum();
+        pj.beta = pj.sr / pj.ss;
+        let p_inv = 1.0 / pj.ss;
+        for i in 0..w.len() {
+            let d = 1.0 - w[i] * p_inv * s[i] * s[i];
+            let e_cv = (res[i] - pj.beta * s[i]) / d;
+            pj.h += w[i] * e_cv * s[i] / d;
+            pj.r += w[i] * w[i] * s[i] * s[i] * e_cv * e_cv / d;
+            let tc = w[i] * (2.0 * w[i] * e_cv * e_cv * s[i] * p_inv - e_cv * pj.beta) / d;
+            for k in 0..n {
+                pj.t[k] += tc * z[i][k];
+                pj.c[k] += w[i] * s[i] * z[i][k];
+                pj.u[k] += w[i] * z[i][k] * res[i];
+            }
+        }
+        (pj, p_inv, w.iter().sum())
+    }
+
+    #[test]
+    fn direction_gradient_matches_finite_differences() {
+        let n = 3;
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let z: Vec<Vec<f64>> = (0..40).map(|_| (0..n).map(|_| rnd()).collect()).collect();
+        let res: Vec<f64> = z.iter().map(|zi| 0.8 * zi[0] - 0.3 * zi[1] + 0.1 * rnd()).collect();
+        let w: Vec<f64> = (0..40).map(|_| 0.2 + rnd().abs()).collect();
+        let u_hat = [0.7, -0.2, 0.4];
+        let (pj, p_inv, big_w) = batch_projection(&u_hat, &z, &res, &w);
+        let mut grad = vec![0.0; n];
+        cost_gradient_wrt_direction(&pj, p_inv, big_w, &mut grad);
+        for k in 0..n {
+            let h = 1e-6;
+            let mut up = u_hat;
+            up[k] += h;
+            let mut dn = u_hat;
+            dn[k] -= h;
+            let fd = (batch_cost(&up, &z, &res, &w) - batch_cost(&dn, &z, &res, &w)) / (2.0 * h);
+            assert!(
+                (fd - grad[k]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "k={k} fd={fd} analytic={}",
+                grad[k]
+            );
+        }
     }
 }

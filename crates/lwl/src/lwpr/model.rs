@@ -454,6 +454,10 @@ impl<'a> FieldView<'a> {
     pub fn mean(&self) -> (f64, &'a [f64]) {
         (self.f.beta0, &self.f.x0)
     }
+    /// Learning rates of the stored entries of `M` (layout of [`Metric::m`]).
+    pub fn learning_rates(&self) -> &'a [f64] {
+        &self.f.alpha
+    }
     /// The field's forgetting factor λ.
     pub fn lambda(&self) -> f64 {
         self.f.lambda

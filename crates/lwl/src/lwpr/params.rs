@@ -39,6 +39,7 @@ pub enum InitD {
 /// | `kernel` | gaussian | `gaussian` or `bisquare` |
 /// | `cutoff` | 0.001 | fields activated at most this much are skipped in update and prediction |
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
+/// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -87,6 +88,8 @@ pub struct LwprParams {
     pub cutoff: f64,
     /// Maximal projections per field.
     pub max_projections: usize,
+    /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
+    pub direction_terms: bool,
     /// Input divisors.
     pub norm_in: Vec<f64>,
     /// Output divisors.
@@ -112,6 +115,7 @@ pub const LWPR_KEYS: &[&str] = &[
     "kernel",
     "cutoff",
     "max_projections",
+    "direction_terms",
     "norm_in",
     "norm_out",
 ];
@@ -145,6 +149,7 @@ impl LwprParams {
             kernel: Kernel::Gaussian,
             cutoff: 0.001,
             max_projections: n_in,
+            direction_terms: false,
             norm_in: vec![1.0; n_in],
             norm_out: vec![1.0; n_out],
         }
@@ -204,6 +209,8 @@ impl LwprParams {
         cutoff: f64,
         /// Sets `max_projections` (1 = LWPR-1).
         max_projections: usize,
+        /// Sets `direction_terms`.
+        direction_terms: bool,
         /// Sets `norm_in`.
         norm_in: Vec<f64>,
         /// Sets `norm_out`.
@@ -349,6 +356,7 @@ impl ParamText for LwprParams {
             }
             "cutoff" => self.cutoff = f()?,
             "max_projections" => self.max_projections = parse::usize_value(key, value)?,
+            "direction_terms" => self.direction_terms = b()?,
             "norm_in" => self.norm_in = broadcast(key, parse::f64_list(key, value)?, self.n_in)?,
             "norm_out" => self.norm_out = broadcast(key, parse::f64_list(key, value)?, self.n_out)?,
             _ => return Err(parse::unknown(key, LWPR_KEYS)),
