@@ -180,6 +180,29 @@ impl Metric {
         q
     }
 
+    /// `dx = x − c` and the quadratic form `dxᵀ D dx`, fused in one pass for a diagonal
+    /// metric; like [`Metric::quad_limited`], the result may stop early above `limit`
+    /// (and `dx` is then only partly written).
+    #[inline]
+    pub fn quad_between(&self, x: &[f64], c: &[f64], limit: f64, dx: &mut [f64]) -> f64 {
+        let n = self.n;
+        let (x, c, dx) = (&x[..n], &c[..n], &mut dx[..n]);
+        if self.diag {
+            let d = &self.d[..n];
+            let mut q = 0.0;
+            for i in 0..n {
+                let t = x[i] - c[i];
+                dx[i] = t;
+                q += d[i] * t * t;
+            }
+            return q;
+        }
+        for i in 0..n {
+            dx[i] = x[i] - c[i];
+        }
+        self.quad_limited(dx, limit)
+    }
+
     /// `out = M dx` (length `n`).
     pub fn m_times(&self, dx: &[f64], out: &mut [f64]) {
         let n = self.n;

@@ -175,54 +175,71 @@ impl Field {
     }
 
     /// Updates the means and the PLS regression with sample `(x, y)` of weight `w`
-    /// (Humanoids Table 2), recording in `trace` what the metric update needs.
-    pub(crate) fn update_regression(&mut self, x: &[f64], y: f64, w: f64, trace: &mut Trace) {
+    /// (Humanoids Table 2), recording in `trace` what the metric update needs (the input
+    /// residuals `z` only when `keep_z`: only the direction terms use them).
+    pub(crate) fn update_regression(
+        &mut self,
+        x: &[f64],
+        y: f64,
+        w: f64,
+        keep_z: bool,
+        trace: &mut Trace,
+    ) {
         let n = self.c.len();
+        let x = &x[..n];
         let lam = self.lambda;
         let w_new = lam * self.w_sum + w;
         let keep = lam * self.w_sum / w_new;
         let take = w / w_new;
-        for (m, xi) in self.x0.iter_mut().zip(x) {
-            *m = keep * *m + take * xi;
+        let x0 = &mut self.x0[..n];
+        let z = &mut trace.work[..n];
+        for i in 0..n {
+            x0[i] = keep * x0[i] + take * x[i];
+            z[i] = x[i] - x0[i];
         }
         self.beta0 = keep * self.beta0 + take * y;
         self.w_sum = w_new;
         self.n_data = lam * self.n_data + 1.0;
 
-        let z = &mut trace.work;
-        for i in 0..n {
-            z[i] = x[i] - self.x0[i];
-        }
         let mut res = y - self.beta0;
+        let last = self.proj.len() - 1;
         for (r, pj) in self.proj.iter_mut().enumerate() {
-            trace.z[r * n..(r + 1) * n].copy_from_slice(z);
+            // Plain indexed loops over equal-length slices: no bounds checks, no memcpy calls.
+            let zh = &mut trace.z[r * n..(r + 1) * n];
+            let (u, sz, p) = (&mut pj.u[..n], &mut pj.sz[..n], &mut pj.p[..n]);
             trace.res[r] = res;
             let wres = w * res;
-            let mut norm2 = 0.0;
-            for (u, zi) in pj.u.iter_mut().zip(z.iter()) {
-                *u = lam * *u + wres * zi;
-                norm2 += *u * *u;
+            if keep_z {
+                zh.copy_from_slice(z);
+            }
+            let (mut norm2, mut zu) = (0.0, 0.0);
+            for i in 0..n {
+                let ui = lam * u[i] + wres * z[i];
+                u[i] = ui;
+                norm2 += ui * ui;
+                zu += z[i] * ui;
             }
             pj.u_norm = norm2.sqrt();
-            let s = pj.project(z);
+            let s = if pj.u_norm > 0.0 { zu / pj.u_norm } else { 0.0 };
             pj.ss = lam * pj.ss + w * s * s;
             pj.sr = lam * pj.sr + w * s * res;
-            pj.beta = pj.sr / pj.ss;
+            let inv_ss = 1.0 / pj.ss;
+            pj.beta = pj.sr * inv_ss;
             let res_next = res - s * pj.beta;
             pj.sse = lam * pj.sse + w * res_next * res_next;
             let ws = w * s;
-            let inv_ss = 1.0 / pj.ss;
             for i in 0..n {
-                pj.sz[i] = lam * pj.sz[i] + ws * z[i];
-                pj.p[i] = pj.sz[i] * inv_ss;
-                z[i] -= s * pj.p[i];
+                let szi = lam * sz[i] + ws * z[i];
+                sz[i] = szi;
+                p[i] = szi * inv_ss;
+                z[i] -= s * p[i];
             }
             pj.w_sum = lam * pj.w_sum + w;
             pj.n_data = lam * pj.n_data + 1.0;
             trace.s[r] = s;
             res = res_next;
         }
-        trace.res[self.proj.len()] = res;
+        trace.res[last + 1] = res;
         self.trustworthy = self.n_data > 2.0 * n as f64;
     }
 
@@ -236,8 +253,10 @@ impl Field {
         z: &mut [f64],
         mut each: impl FnMut(usize, f64),
     ) -> f64 {
-        for i in 0..z.len() {
-            z[i] = x[i] - self.x0[i];
+        let n = self.c.len();
+        let (x, x0, z) = (&x[..n], &self.x0[..n], &mut z[..n]);
+        for i in 0..n {
+            z[i] = x[i] - x0[i];
         }
         let mut y = self.beta0;
         for (r, pj) in self.proj[..r_used].iter().enumerate() {
@@ -245,8 +264,9 @@ impl Field {
             y += pj.beta * s;
             each(r, s);
             if r + 1 < r_used {
-                for (zi, pi) in z.iter_mut().zip(&pj.p) {
-                    *zi -= s * pi;
+                let p = &pj.p[..n];
+                for i in 0..n {
+                    z[i] -= s * p[i];
                 }
             }
         }
@@ -312,9 +332,11 @@ impl Field {
 /// Dot product.
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len();
+    let b = &b[..n];
     let mut s = 0.0;
-    for (x, y) in a.iter().zip(b) {
-        s += x * y;
+    for i in 0..n {
+        s += a[i] * b[i];
     }
     s
 }

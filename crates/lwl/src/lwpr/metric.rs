@@ -76,6 +76,7 @@ impl Field {
         w: f64,
         trace: &Trace,
         direction_terms: bool,
+        meta: bool,
         a: &mut [f64],
     ) -> CostDerivatives {
         let n = self.c.len();
@@ -102,10 +103,13 @@ impl Field {
             pj.e = lam * pj.e + w * e_cv * e_cv;
             pj.h = lam * pj.h + w * e_cv * s / one_minus;
             pj.r = lam * pj.r + w * w * s * s * e_cv * e_cv / one_minus;
-            let t_coef = w * (2.0 * w * e_cv * e_cv * s * p_inv - e_cv * pj.beta) / one_minus;
-            for i in 0..n {
-                pj.t[i] = lam * pj.t[i] + t_coef * z[i];
-                pj.c[i] = lam * pj.c[i] + w * s * z[i];
+            if direction_terms {
+                // T and C only serve the direction terms: O(n) per projection saved otherwise.
+                let t_coef = w * (2.0 * w * e_cv * e_cv * s * p_inv - e_cv * pj.beta) / one_minus;
+                for i in 0..n {
+                    pj.t[i] = lam * pj.t[i] + t_coef * z[i];
+                    pj.c[i] = lam * pj.c[i] + w * s * z[i];
+                }
             }
             if r + 1 == n_proj {
                 self.sum_e2 = lam * self.sum_e2 + w * e * e;
@@ -113,10 +117,9 @@ impl Field {
             }
             let big_w = pj.stat_w;
             let ps = p_inv * s;
-            let mut dj = e_cv * e_cv / big_w
-                - 2.0 * ps * e * h_old / big_w
-                - 2.0 * ps * ps * r_old / big_w
-                - pj.e / (big_w * big_w);
+            let inv_w = 1.0 / big_w;
+            let mut dj =
+                inv_w * (e_cv * e_cv - 2.0 * ps * e * h_old - 2.0 * ps * ps * r_old - pj.e * inv_w);
             // Dependence of the projection direction û on w: du/dw = z res_r and
             // dû/du = (I − ûûᵀ)/‖u‖ (Table 3's last term; see `cost_gradient_wrt_direction`).
             if direction_terms && pj.u_norm > 0.0 {
@@ -130,13 +133,14 @@ impl Field {
                 dj += av * res_r * inv;
             }
             out.dj_dw += dj;
-            // Second derivative: the scalar (per-projection) form of Constructive eq. 27.
-            let d2 = -e_cv * e_cv / (big_w * big_w)
-                - 2.0 / big_w * ((-1.0 / big_w - 2.0 * p_inv * s * s) * ps * e * h_old)
-                + 2.0 / big_w * e * e * h
-                - 1.0 / (big_w * big_w) * (e_cv * e_cv - 2.0 * ps * e * h_old)
-                + 2.0 * pj.e / (big_w * big_w * big_w);
-            out.d2j_dw2 += d2;
+            if meta {
+                // Second derivative: the scalar (per-projection) form of Constructive eq. 27.
+                out.d2j_dw2 += -e_cv * e_cv * inv_w * inv_w
+                    - 2.0 * inv_w * ((-inv_w - 2.0 * p_inv * s * s) * ps * e * h_old)
+                    + 2.0 * inv_w * e * e * h
+                    - inv_w * inv_w * (e_cv * e_cv - 2.0 * ps * e * h_old)
+                    + 2.0 * pj.e * inv_w * inv_w * inv_w;
+            }
             out.active = true;
         }
         out
@@ -154,7 +158,7 @@ impl Field {
         buf: &mut MetricScratch,
     ) {
         let n = self.c.len();
-        let deriv = self.loo_statistics(w, trace, p.direction_terms, &mut buf.a);
+        let deriv = self.loo_statistics(w, trace, p.direction_terms, p.meta, &mut buf.a);
         if !p.update_d
             || !deriv.active
             || self.n_data <= 2.0 * n as f64
@@ -168,50 +172,98 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        self.metric.m_times(dx, &mut buf.mdx);
-        self.metric.dq_dm(dx, &buf.mdx, &mut buf.dq);
-        self.metric.dsum_sq_dm(&mut buf.pen);
-        if p.meta {
-            self.metric.d2sum_sq_dm2(&mut buf.pen2);
-        }
         let pen_scale = w / self.proj[0].stat_w * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
-        let len = self.metric.storage_len();
-        for idx in 0..len {
-            if !self.metric.is_learned(idx) {
-                continue;
+        let rule = StepRule { meta: p.meta, meta_rate: p.meta_rate, max_step };
+        if self.metric.is_diagonal() {
+            // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
+            let m = self.metric.m_mut();
+            for i in 0..n {
+                let mi = m[i];
+                let dq = 2.0 * mi * dx[i] * dx[i];
+                let dw = dw_dq * dq;
+                let g = transient * (deriv.dj_dw * dw + pen_scale * 4.0 * mi * mi * mi);
+                let g2 = if rule.meta {
+                    let d2w = d2w_dq2 * dq * dq + dw_dq * 2.0 * dx[i] * dx[i];
+                    transient
+                        * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * 12.0 * mi * mi)
+                } else {
+                    0.0
+                };
+                let h = if rule.meta { Some(&mut self.meta_h[i]) } else { None };
+                m[i] -= rule.step(g, g2, &mut self.alpha[i], h);
             }
-            let dw = dw_dq * buf.dq[idx];
-            let g = transient * (deriv.dj_dw * dw + pen_scale * buf.pen[idx]);
-            if !g.is_finite() {
-                continue;
-            }
+        } else {
+            self.metric.m_times(dx, &mut buf.mdx);
+            self.metric.dq_dm(dx, &buf.mdx, &mut buf.dq);
+            self.metric.dsum_sq_dm(&mut buf.pen);
             if p.meta {
-                let (_, l) = self.metric.index_kl(idx);
-                let d2w = d2w_dq2 * buf.dq[idx] * buf.dq[idx] + dw_dq * 2.0 * dx[l] * dx[l];
-                let g2 = transient
-                    * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * buf.pen2[idx]);
-                let log_alpha = (self.alpha[idx].ln() - p.meta_rate * g * self.meta_h[idx])
-                    .clamp(LOG_ALPHA_MIN, LOG_ALPHA_MAX);
-                self.alpha[idx] = log_alpha.exp();
-                let step = self.alpha[idx] * g;
-                if step.abs() > max_step {
-                    self.alpha[idx] *= 0.5;
+                self.metric.d2sum_sq_dm2(&mut buf.pen2);
+            }
+            let len = self.metric.storage_len();
+            for idx in 0..len {
+                if !self.metric.is_learned(idx) {
                     continue;
                 }
-                self.metric.m_mut()[idx] -= step;
-                let decay = (1.0 - self.alpha[idx] * g2).max(0.0);
-                self.meta_h[idx] = self.meta_h[idx] * decay - step;
-            } else {
-                let step = self.alpha[idx] * g;
-                if step.abs() > max_step {
-                    self.alpha[idx] *= 0.5;
-                    continue;
-                }
+                let dw = dw_dq * buf.dq[idx];
+                let g = transient * (deriv.dj_dw * dw + pen_scale * buf.pen[idx]);
+                let g2 = if rule.meta {
+                    let (_, l) = self.metric.index_kl(idx);
+                    let d2w = d2w_dq2 * buf.dq[idx] * buf.dq[idx] + dw_dq * 2.0 * dx[l] * dx[l];
+                    transient
+                        * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * buf.pen2[idx])
+                } else {
+                    0.0
+                };
+                let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
+                let step = rule.step(g, g2, &mut self.alpha[idx], h);
                 self.metric.m_mut()[idx] -= step;
             }
         }
         self.metric.refresh_d();
+    }
+}
+
+/// How one entry of `M` moves given its gradient `g` and curvature `g2`.
+struct StepRule {
+    meta: bool,
+    meta_rate: f64,
+    max_step: f64,
+}
+
+impl StepRule {
+    /// The change to subtract from `M_kl`, updating its learning rate `alpha` (and with IDBD
+    /// its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
+    /// `h ← h [1 − α g2]⁺ − α g`). A step larger than `0.1·max|M|` is not taken and halves
+    /// the learning rate instead; a non-finite gradient is ignored.
+    #[inline]
+    fn step(&self, g: f64, g2: f64, alpha: &mut f64, h: Option<&mut f64>) -> f64 {
+        if !g.is_finite() {
+            return 0.0;
+        }
+        match h {
+            Some(h) => {
+                let log_alpha =
+                    (alpha.ln() - self.meta_rate * g * *h).clamp(LOG_ALPHA_MIN, LOG_ALPHA_MAX);
+                *alpha = log_alpha.exp();
+                let step = *alpha * g;
+                if step.abs() > self.max_step {
+                    *alpha *= 0.5;
+                    return 0.0;
+                }
+                let decay = if g2.is_finite() { (1.0 - *alpha * g2).max(0.0) } else { 0.0 };
+                *h = *h * decay - step;
+                step
+            }
+            None => {
+                let step = *alpha * g;
+                if step.abs() > self.max_step {
+                    *alpha *= 0.5;
+                    return 0.0;
+                }
+                step
+            }
+        }
     }
 }
 

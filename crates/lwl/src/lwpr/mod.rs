@@ -3,7 +3,9 @@
 mod field;
 mod metric;
 mod model;
+mod output;
 mod params;
 
-pub use model::{FieldView, Lwpr, OutputModel, Prediction};
+pub use model::{FieldView, Lwpr, Prediction};
+pub use output::OutputModel;
 pub use params::{InitD, LWPR_KEYS, LwprParams};

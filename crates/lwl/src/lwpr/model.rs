@@ -4,18 +4,13 @@
 
 use super::field::{Field, Trace};
 use super::metric::MetricScratch;
+use super::output::OutputModel;
 use super::params::LwprParams;
 use crate::error::{Result, check_len, check_vector};
 use crate::metric::Metric;
 use crate::norm::Normalization;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
-
-/// The receptive fields of one output dimension.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct OutputModel {
-    pub(crate) fields: Vec<Field>,
-}
 
 /// An LWPR model (Vijayakumar & Schaal): incremental, `O(n)` per field and update with a
 /// diagonal metric. Build it from [`LwprParams`].
@@ -46,12 +41,13 @@ pub struct Lwpr {
 
 /// Preallocated buffers of `update`, so the hot path allocates nothing.
 #[derive(Debug, Clone, Default)]
-struct UpdateScratch {
-    xn: Vec<f64>,
-    dx: Vec<f64>,
-    z: Vec<f64>,
-    trace: Trace,
-    metric: MetricScratch,
+pub(crate) struct UpdateScratch {
+    pub(crate) xn: Vec<f64>,
+    pub(crate) dx: Vec<f64>,
+    pub(crate) trace: Trace,
+    pub(crate) metric: MetricScratch,
+    /// Active fields `(index, q)` of the current update.
+    pub(crate) active: Vec<(usize, f64)>,
 }
 
 impl PartialEq for UpdateScratch {
@@ -66,9 +62,9 @@ impl UpdateScratch {
         UpdateScratch {
             xn: vec![0.0; n],
             dx: vec![0.0; n],
-            z: vec![0.0; n],
             trace: Trace::new(n, n),
             metric: MetricScratch::new(n, storage),
+            active: Vec::with_capacity(64),
         }
     }
 }
@@ -127,7 +123,7 @@ impl Lwpr {
         let norm = Normalization::new(params.norm_in.clone(), params.norm_out.clone())?;
         let scratch = UpdateScratch::new(&params, init_metric.storage_len());
         Ok(Lwpr {
-            outputs: vec![OutputModel { fields: Vec::new() }; params.n_out],
+            outputs: vec![OutputModel::new(params.n_in); params.n_out],
             norm,
             n_updates: 0,
             init_metric,
@@ -178,8 +174,9 @@ impl Lwpr {
         self.outputs.get(j).into_iter().flat_map(|o| o.fields.iter().map(|f| FieldView { f }))
     }
 
-    /// Learns one sample. `y_pred` receives the model's prediction for `x` made *before*
-    /// this sample was learned (the honest online prediction error is `y − y_pred`).
+    /// Learns one sample. `y_pred` receives the prediction for `x` that the update computes
+    /// on the way: the normalised weighted mean of the trustworthy fields activated by `x`,
+    /// each as updated by this sample (what the reference library's update returns).
     ///
     /// Fields activated above `cutoff` are updated; a field is created at `x` when none is
     /// activated above `w_gen` (it copies the metric of the most activated field when that
@@ -191,8 +188,11 @@ impl Lwpr {
         check_vector("y", y, self.params.n_out)?;
         check_len("y_pred", y_pred.len(), self.params.n_out)?;
         if self.scratch.xn.len() != self.params.n_in {
-            // A deserialised model arrives without scratch.
+            // A deserialised model arrives without scratch (and empty outputs without a dimension).
             self.scratch = UpdateScratch::new(&self.params, self.init_metric.storage_len());
+            for o in &mut self.outputs {
+                o.set_dim(self.params.n_in);
+            }
         }
         let Lwpr { params, norm, outputs, scratch, init_metric, .. } = self;
         norm.input(x, &mut scratch.xn);
@@ -214,13 +214,13 @@ impl Lwpr {
         let n = self.params.n_in;
         PREDICT_SCRATCH.with(|cell| {
             let mut buf = cell.borrow_mut();
-            if buf.len() < 2 * n {
-                buf.resize(2 * n, 0.0);
+            if buf.len() < 3 * n {
+                buf.resize(3 * n, 0.0);
             }
             let (xn, z) = buf.split_at_mut(n);
             self.norm.input(x, xn);
             for (j, out) in self.outputs.iter().enumerate() {
-                let (sw, swy) = out.blend(xn, &self.params, &mut z[..n]);
+                let (sw, swy) = out.blend(xn, &self.params, &mut z[..2 * n]);
                 y[j] = self.norm.output_back(j, if sw > 0.0 { swy / sw } else { 0.0 });
             }
         });
@@ -322,97 +322,12 @@ fn activation(
     q_lim: f64,
     dx: &mut [f64],
 ) -> Option<(f64, f64)> {
-    for i in 0..xn.len() {
-        dx[i] = xn[i] - f.c[i];
-    }
-    let q = f.metric.quad_limited(dx, q_lim);
+    let q = f.metric.quad_between(xn, &f.c, q_lim, dx);
     if q >= q_lim {
         return None;
     }
     let w = p.kernel.weight(q);
     (w > p.cutoff).then_some((w, q))
-}
-
-impl OutputModel {
-    /// `(Σ w_k, Σ w_k y_k)` over the trustworthy fields activated above the cutoff.
-    #[inline]
-    fn blend(&self, xn: &[f64], p: &LwprParams, z: &mut [f64]) -> (f64, f64) {
-        let q_lim = p.kernel.q_limit(p.cutoff);
-        let (mut sw, mut swy) = (0.0, 0.0);
-        for f in &self.fields {
-            if !f.trustworthy {
-                continue;
-            }
-            let Some((w, _)) = activation(f, xn, p, q_lim, z) else { continue };
-            sw += w;
-            swy += w * f.predict_local(xn, f.n_used(), z, |_, _| {});
-        }
-        (sw, swy)
-    }
-
-    /// Learns normalised sample `(scratch.xn, yn)`; returns the prediction made before it.
-    fn update(
-        &mut self,
-        yn: f64,
-        p: &LwprParams,
-        init_metric: &Metric,
-        s: &mut UpdateScratch,
-    ) -> f64 {
-        let q_lim = p.kernel.q_limit(p.cutoff);
-        let n = p.n_in;
-        let (mut best_w, mut best_i, mut second_w, mut second_i) =
-            (0.0f64, usize::MAX, 0.0f64, usize::MAX);
-        let (mut sw, mut swy) = (0.0, 0.0);
-        for (k, f) in self.fields.iter_mut().enumerate() {
-            for i in 0..n {
-                s.dx[i] = s.xn[i] - f.c[i];
-            }
-            let q = f.metric.quad_limited(&s.dx, q_lim);
-            if q >= q_lim {
-                continue;
-            }
-            let w = p.kernel.weight(q);
-            if w <= p.cutoff {
-                continue;
-            }
-            if w > best_w {
-                (second_w, second_i) = (best_w, best_i);
-                (best_w, best_i) = (w, k);
-            } else if w > second_w {
-                (second_w, second_i) = (w, k);
-            }
-            if f.trustworthy {
-                sw += w;
-                swy += w * f.predict_local(&s.xn, f.n_used(), &mut s.z, |_, _| {});
-            }
-            f.update_regression(&s.xn, yn, w, &mut s.trace);
-            f.update_metric(w, q, &s.dx, p, &s.trace, &mut s.metric);
-            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
-            f.anneal_lambda(p.tau_lambda, p.final_lambda);
-        }
-        if best_w <= p.w_gen {
-            let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
-                self.fields[best_i].metric.clone()
-            } else {
-                init_metric.clone()
-            };
-            let n_proj = p.max_projections.min(2);
-            let mut f =
-                Field::new(&s.xn, metric, n_proj, p.init_alpha, p.meta, p.init_lambda, p.init_s2);
-            f.update_regression(&s.xn, yn, 1.0, &mut s.trace);
-            f.anneal_lambda(p.tau_lambda, p.final_lambda);
-            self.fields.push(f);
-        } else if second_w > p.w_prune {
-            let (a, b) = (best_i, second_i);
-            let victim = if self.fields[a].metric.log_det() >= self.fields[b].metric.log_det() {
-                a
-            } else {
-                b
-            };
-            self.fields.remove(victim);
-        }
-        if sw > 0.0 { swy / sw } else { 0.0 }
-    }
 }
 
 /// A read-only view of one receptive field (normalised input units).

@@ -1,0 +1,285 @@
+//! The receptive fields of one output dimension, with contiguous copies of their centres
+//! and diagonal metrics so that finding the active fields is one tight pass over memory.
+
+use super::field::Field;
+use super::model::UpdateScratch;
+use super::params::LwprParams;
+use crate::metric::Metric;
+use serde::{Deserialize, Serialize};
+
+/// The receptive fields of one output dimension.
+///
+/// Besides the fields themselves it keeps, row by row, each field's centre, the diagonal of
+/// its metric (diagonal metrics only) and whether it is trustworthy: the screening loops of
+/// `update` and `predict` read only these arrays until a field is known to be active.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputModel {
+    pub(crate) fields: Vec<Field>,
+    n: usize,
+    centers: Vec<f64>,
+    diags: Vec<f64>,
+    trusted: Vec<bool>,
+}
+
+#[derive(Serialize)]
+struct FieldsRef<'a> {
+    fields: &'a [Field],
+}
+
+#[derive(Deserialize)]
+struct FieldsOwned {
+    fields: Vec<Field>,
+}
+
+impl Serialize for OutputModel {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        FieldsRef { fields: &self.fields }.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for OutputModel {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let owned = FieldsOwned::deserialize(d)?;
+        let n = owned.fields.first().map_or(0, |f| f.c.len());
+        Ok(OutputModel::from_fields(n, owned.fields))
+    }
+}
+
+impl OutputModel {
+    /// No fields yet, for `n` inputs.
+    pub(crate) fn new(n: usize) -> Self {
+        OutputModel {
+            fields: Vec::new(),
+            n,
+            centers: Vec::new(),
+            diags: Vec::new(),
+            trusted: Vec::new(),
+        }
+    }
+
+    /// Wraps existing fields (all with `n` inputs), building the screening copies.
+    pub(crate) fn from_fields(n: usize, fields: Vec<Field>) -> Self {
+        let mut out = OutputModel::new(n);
+        for f in fields {
+            out.push(f);
+        }
+        out
+    }
+
+    /// Sets the input dimension of an empty model (a deserialised empty output has none).
+    pub(crate) fn set_dim(&mut self, n: usize) {
+        if self.fields.is_empty() {
+            self.n = n;
+        }
+    }
+
+    fn push(&mut self, f: Field) {
+        self.centers.extend_from_slice(&f.c);
+        if f.metric.is_diagonal() {
+            self.diags.extend_from_slice(f.metric.d());
+        } else {
+            self.diags.extend(std::iter::repeat_n(0.0, self.n));
+        }
+        self.trusted.push(f.trustworthy);
+        self.fields.push(f);
+    }
+
+    fn remove(&mut self, k: usize) {
+        let n = self.n;
+        self.fields.remove(k);
+        self.centers.drain(k * n..(k + 1) * n);
+        self.diags.drain(k * n..(k + 1) * n);
+        self.trusted.remove(k);
+    }
+
+    /// Calls `visit(k, q)` for every field `k` whose squared distance `q` to normalised `x`
+    /// is below `q_lim`.
+    #[inline]
+    fn scan(
+        &self,
+        diag: bool,
+        x: &[f64],
+        q_lim: f64,
+        dx: &mut [f64],
+        visit: impl FnMut(usize, f64),
+    ) {
+        if diag {
+            scan_diagonal(self.n, x, &self.centers, &self.diags, q_lim, visit);
+        } else {
+            let mut visit = visit;
+            for (k, f) in self.fields.iter().enumerate() {
+                let q = f.metric.quad_between(x, &f.c, q_lim, dx);
+                if q < q_lim {
+                    visit(k, q);
+                }
+            }
+        }
+    }
+
+    /// `(Σ w_k, Σ w_k y_k)` over the trustworthy fields activated above the cutoff; `z` is
+    /// scratch of length `2n`.
+    #[inline]
+    pub(crate) fn blend(&self, xn: &[f64], p: &LwprParams, z: &mut [f64]) -> (f64, f64) {
+        let q_lim = p.kernel.q_limit(p.cutoff);
+        let (mut sw, mut swy) = (0.0, 0.0);
+        // `z` holds two working vectors: the projection residual and the distance scratch.
+        let (zs, dxs) = z.split_at_mut(self.n);
+        self.scan(p.diag_only, xn, q_lim, dxs, |k, q| {
+            if !self.trusted[k] {
+                return;
+            }
+            let w = p.kernel.weight(q);
+            if w <= p.cutoff {
+                return;
+            }
+            let f = &self.fields[k];
+            sw += w;
+            swy += w * f.predict_local(xn, f.n_used(), zs, |_, _| {});
+        });
+        (sw, swy)
+    }
+
+    /// Learns normalised sample `(s.xn, yn)`. Returns the prediction for `x` of the fields as
+    /// updated by this sample (the trustworthy ones activated above the cutoff), which the
+    /// regression update yields for free: `y − res` after the projections a field predicts with.
+    pub(crate) fn update(
+        &mut self,
+        yn: f64,
+        p: &LwprParams,
+        init_metric: &Metric,
+        s: &mut UpdateScratch,
+    ) -> f64 {
+        let q_lim = p.kernel.q_limit(p.cutoff);
+        let (mut best_w, mut best_i, mut second_w, mut second_i) =
+            (0.0f64, usize::MAX, 0.0f64, usize::MAX);
+        let (mut sw, mut swy) = (0.0, 0.0);
+        let n = self.n;
+        let diag = p.diag_only;
+        // Find the active fields first (one tight pass over the screening arrays), then
+        // update them; `active` keeps its capacity across calls.
+        s.active.clear();
+        let active = &mut s.active;
+        self.scan(diag, &s.xn, q_lim, &mut s.dx, |k, q| active.push((k, q)));
+        for &(k, q) in s.active.iter() {
+            let w = p.kernel.weight(q);
+            if w <= p.cutoff {
+                continue;
+            }
+            if w > best_w {
+                (second_w, second_i) = (best_w, best_i);
+                (best_w, best_i) = (w, k);
+            } else if w > second_w {
+                (second_w, second_i) = (w, k);
+            }
+            let f = &mut self.fields[k];
+            for i in 0..n {
+                s.dx[i] = s.xn[i] - f.c[i];
+            }
+            f.update_regression(&s.xn, yn, w, p.direction_terms, &mut s.trace);
+            if f.trustworthy {
+                sw += w;
+                swy += w * (yn - s.trace.res[f.n_used()]);
+            }
+            f.update_metric(w, q, &s.dx, p, &s.trace, &mut s.metric);
+            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+            f.anneal_lambda(p.tau_lambda, p.final_lambda);
+            self.trusted[k] = f.trustworthy;
+            if diag {
+                self.diags[k * n..(k + 1) * n].copy_from_slice(f.metric.d());
+            }
+        }
+        if best_w <= p.w_gen {
+            let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
+                self.fields[best_i].metric.clone()
+            } else {
+                init_metric.clone()
+            };
+            let n_proj = p.max_projections.min(2);
+            let mut f =
+                Field::new(&s.xn, metric, n_proj, p.init_alpha, p.meta, p.init_lambda, p.init_s2);
+            f.update_regression(&s.xn, yn, 1.0, false, &mut s.trace);
+            f.anneal_lambda(p.tau_lambda, p.final_lambda);
+            self.push(f);
+        } else if second_w > p.w_prune {
+            let (a, b) = (best_i, second_i);
+            let victim = if self.fields[a].metric.log_det() >= self.fields[b].metric.log_det() {
+                a
+            } else {
+                b
+            };
+            self.remove(victim);
+        }
+        if sw > 0.0 { swy / sw } else { 0.0 }
+    }
+}
+
+/// The screening pass over diagonal metrics, unrolled for the small input dimensions where
+/// loop overhead would dominate (this loop is most of the cost of a prediction).
+#[inline]
+fn scan_diagonal(
+    n: usize,
+    x: &[f64],
+    centers: &[f64],
+    diags: &[f64],
+    q_lim: f64,
+    visit: impl FnMut(usize, f64),
+) {
+    match n {
+        1 => scan_fixed::<1>(x, centers, diags, q_lim, visit),
+        2 => scan_fixed::<2>(x, centers, diags, q_lim, visit),
+        3 => scan_fixed::<3>(x, centers, diags, q_lim, visit),
+        4 => scan_fixed::<4>(x, centers, diags, q_lim, visit),
+        5 => scan_fixed::<5>(x, centers, diags, q_lim, visit),
+        6 => scan_fixed::<6>(x, centers, diags, q_lim, visit),
+        _ => scan_any(n, x, centers, diags, q_lim, visit),
+    }
+}
+
+#[inline(always)]
+fn scan_fixed<const N: usize>(
+    x: &[f64],
+    centers: &[f64],
+    diags: &[f64],
+    q_lim: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    let x: [f64; N] = std::array::from_fn(|i| x[i]);
+    for (k, (c, d)) in centers.chunks_exact(N).zip(diags.chunks_exact(N)).enumerate() {
+        let mut q = 0.0;
+        for i in 0..N {
+            let t = x[i] - c[i];
+            q += d[i] * t * t;
+        }
+        if q < q_lim {
+            visit(k, q);
+        }
+    }
+}
+
+#[inline(always)]
+fn scan_any(
+    n: usize,
+    x: &[f64],
+    centers: &[f64],
+    diags: &[f64],
+    q_lim: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    let x = &x[..n];
+    for (k, (c, d)) in centers.chunks_exact(n).zip(diags.chunks_exact(n)).enumerate() {
+        let mut q = 0.0;
+        // Early exit every 8 dimensions: the partial sum only grows.
+        for ((xc, cc), dc) in x.chunks(8).zip(c.chunks(8)).zip(d.chunks(8)) {
+            for i in 0..xc.len() {
+                let t = xc[i] - cc[i];
+                q += dc[i] * t * t;
+            }
+            if q >= q_lim {
+                break;
+            }
+        }
+        if q < q_lim {
+            visit(k, q);
+        }
+    }
+}
