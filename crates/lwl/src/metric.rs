@@ -118,6 +118,12 @@ impl Metric {
         &mut self.m
     }
 
+    /// Both stored matrices at once (for learners that read `D` while changing `M`); call
+    /// [`Metric::refresh_d`] after changing `M`.
+    pub fn m_and_d_mut(&mut self) -> (&mut [f64], &[f64]) {
+        (&mut self.m, &self.d)
+    }
+
     /// `D_ij` for any `i, j`.
     #[inline]
     pub fn d_at(&self, i: usize, j: usize) -> f64 {
@@ -133,15 +139,24 @@ impl Metric {
             }
             return;
         }
-        for i in 0..n {
-            for j in i..n {
-                // (MᵀM)_ij = Σ_k M_ki M_kj, with M_ki = 0 for k > i.
-                let mut s = 0.0;
-                for k in 0..=i.min(j) {
-                    s += self.m[k * n + i] * self.m[k * n + j];
+        // D = Σ_k m_kᵀ m_k over the rows m_k of M (row k is zero before column k): an
+        // outer-product accumulation with contiguous inner loops, upper triangle first.
+        self.d.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..n {
+            let row = &self.m[k * n..(k + 1) * n];
+            for i in k..n {
+                let a = row[i];
+                if a == 0.0 {
+                    continue;
                 }
-                self.d[i * n + j] = s;
-                self.d[j * n + i] = s;
+                for (dv, rv) in self.d[i * n + i..(i + 1) * n].iter_mut().zip(&row[i..]) {
+                    *dv += a * rv;
+                }
+            }
+        }
+        for i in 0..n {
+            for j in 0..i {
+                self.d[i * n + j] = self.d[j * n + i];
             }
         }
     }

@@ -194,30 +194,47 @@ impl Field {
                 m[i] -= rule.step(g, g2, &mut self.alpha[i], h);
             }
         } else {
+            // Full metric, learned entries k ≤ l: ∂q/∂M_kl = 2 dx_l (M dx)_k,
+            // ∂ΣD²/∂M_kl = 4 (M D)_kl = 4 m_k·d_l (rows of M and of the symmetric D, from
+            // column k on), ∂²ΣD²/∂M_kl² = 4 (D_ll + ‖m_k‖² + M_kl²); D is the value before
+            // this step.
             self.metric.m_times(dx, &mut buf.mdx);
-            self.metric.dq_dm(dx, &buf.mdx, &mut buf.dq);
-            self.metric.dsum_sq_dm(&mut buf.pen);
-            if p.meta {
-                self.metric.d2sum_sq_dm2(&mut buf.pen2);
-            }
-            let len = self.metric.storage_len();
-            for idx in 0..len {
-                if !self.metric.is_learned(idx) {
-                    continue;
-                }
-                let dw = dw_dq * buf.dq[idx];
-                let g = transient * (deriv.dj_dw * dw + pen_scale * buf.pen[idx]);
-                let g2 = if rule.meta {
-                    let (_, l) = self.metric.index_kl(idx);
-                    let d2w = d2w_dq2 * buf.dq[idx] * buf.dq[idx] + dw_dq * 2.0 * dx[l] * dx[l];
-                    transient
-                        * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * buf.pen2[idx])
+            let with_penalty = pen_scale != 0.0;
+            let (m, d) = self.metric.m_and_d_mut();
+            for k in 0..n {
+                let mdx_k = buf.mdx[k];
+                let row_sq: f64 = if rule.meta {
+                    m[k * n + k..(k + 1) * n].iter().map(|v| v * v).sum()
                 } else {
                     0.0
                 };
-                let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
-                let step = rule.step(g, g2, &mut self.alpha[idx], h);
-                self.metric.m_mut()[idx] -= step;
+                for l in k..n {
+                    let idx = k * n + l;
+                    let dq = 2.0 * dx[l] * mdx_k;
+                    let dw = dw_dq * dq;
+                    let pen = if with_penalty {
+                        4.0 * dot(&m[k * n + k..(k + 1) * n], &d[l * n + k..(l + 1) * n])
+                    } else {
+                        0.0
+                    };
+                    let g = transient * (deriv.dj_dw * dw + pen_scale * pen);
+                    let g2 = if rule.meta {
+                        let d2w = d2w_dq2 * dq * dq + dw_dq * 2.0 * dx[l] * dx[l];
+                        let pen2 = 4.0 * (d[l * n + l] + row_sq + m[idx] * m[idx]);
+                        transient * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * pen2)
+                    } else {
+                        0.0
+                    };
+                    let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
+                    let step = rule.step(g, g2, &mut self.alpha[idx], h);
+                    // The penalty terms of later entries must see M before this step.
+                    buf.dq[idx] = step;
+                }
+            }
+            for k in 0..n {
+                for l in k..n {
+                    m[k * n + l] -= buf.dq[k * n + l];
+                }
             }
         }
         self.metric.refresh_d();
@@ -243,9 +260,15 @@ impl StepRule {
         }
         match h {
             Some(h) => {
-                let log_alpha =
-                    (alpha.ln() - self.meta_rate * g * *h).clamp(LOG_ALPHA_MIN, LOG_ALPHA_MAX);
-                *alpha = log_alpha.exp();
+                // ln α ← ln α − θ g h, applied as α ← α·exp(Δ) with a cubic Taylor series for
+                // small Δ (relative error < 3e-7): no ln/exp per entry on the hot path.
+                let delta = -self.meta_rate * g * *h;
+                let factor = if delta.abs() < 0.05 {
+                    1.0 + delta * (1.0 + delta * (0.5 + delta / 6.0))
+                } else {
+                    delta.clamp(2.0 * LOG_ALPHA_MIN, 2.0 * LOG_ALPHA_MAX).exp()
+                };
+                *alpha = (*alpha * factor).clamp(LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
                 let step = *alpha * g;
                 if step.abs() > self.max_step {
                     *alpha *= 0.5;
