@@ -15,7 +15,6 @@ pub struct Spec<'a> {
     pub sets: &'a [(String, String)],
     /// `norm_in` and `norm_out` from the training data, when `--normalize` is given.
     pub normalization: Option<(Vec<f64>, Vec<f64>)>,
-    pub seed: u64,
 }
 
 fn join(v: &[f64]) -> String {

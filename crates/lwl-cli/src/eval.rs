@@ -338,7 +338,6 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
         n_out: problem.n_out(),
         sets: &args.sets,
         normalization,
-        seed: args.seed,
     };
     let mut model = algos::build(&spec)?;
     let bar = progress(args.json);

@@ -17,7 +17,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Train and test a learner on a benchmark or on CSV files; print the figures.
-    Eval(eval::EvalArgs),
+    Eval(Box<eval::EvalArgs>),
     /// Train LWPR on cross2d and print its learning curve.
     Demo(demo::DemoArgs),
 }

@@ -340,3 +340,130 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::StandardNormal;
+    use rand_pcg::Pcg64;
+
+    /// Ordinary least squares with intercept by the normal equations (Gaussian elimination
+    /// with partial pivoting): an independent reference for the incremental PLS.
+    fn ols(x: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
+        let p = x[0].len() + 1;
+        let mut a = vec![vec![0.0; p + 1]; p];
+        for (xi, yi) in x.iter().zip(y) {
+            let row: Vec<f64> = xi.iter().copied().chain([1.0]).collect();
+            for r in 0..p {
+                for c in 0..p {
+                    a[r][c] += row[r] * row[c];
+                }
+                a[r][p] += row[r] * yi;
+            }
+        }
+        for c in 0..p {
+            let piv = (c..p).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs())).unwrap();
+            a.swap(c, piv);
+            for r in 0..p {
+                if r != c {
+                    let f = a[r][c] / a[c][c];
+                    for k in c..=p {
+                        a[r][k] -= f * a[c][k];
+                    }
+                }
+            }
+        }
+        (0..p).map(|r| a[r][p] / a[r][r]).collect()
+    }
+
+    fn field(n: usize, n_proj: usize) -> Field {
+        let metric = Metric::diagonal(&vec![1.0; n]).unwrap();
+        let mut f = Field::new(&vec![0.0; n], metric, n_proj, 1.0, false, 1.0, 1e-10);
+        f.lambda = 1.0;
+        f
+    }
+
+    /// Largest slope error of a full-rank incremental PLS (w = 1, λ = 1) against OLS on
+    /// the first `count` samples of a correlated, non-spherical linear data set.
+    fn pls_vs_ols_slope_error(count: usize) -> f64 {
+        let n = 4;
+        let mut rng = Pcg64::seed_from_u64(1);
+        let coef = [1.5, -2.0, 0.7, 3.0];
+        let (mut xs, mut ys) = (Vec::new(), Vec::new());
+        for _ in 0..count {
+            let mut x: Vec<f64> = (0..n).map(|_| rng.sample(StandardNormal)).collect();
+            x[1] += 0.8 * x[0];
+            x[3] = 0.5 * x[3] + 0.4 * x[2];
+            x[0] += 0.2 * x[3];
+            let noise: f64 = rng.sample(StandardNormal);
+            ys.push(coef.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + 0.3 + 0.01 * noise);
+            xs.push(x);
+        }
+        let mut f = field(n, n);
+        let mut trace = Trace::new(n, n);
+        for (x, y) in xs.iter().zip(&ys) {
+            f.update_regression(x, *y, 1.0, false, &mut trace);
+        }
+        let beta = ols(&xs, &ys);
+        let mut slope = vec![0.0; n];
+        f.local_slope(n, &mut vec![0.0; n * n], &mut slope);
+        // The local model's prediction at its input mean is β0; OLS's there is the same point.
+        let at_mean: f64 = beta[..n].iter().zip(&f.x0).map(|(a, b)| a * b).sum::<f64>() + beta[n];
+        assert!((f.beta0 - at_mean).abs() < 1e-2, "intercept {} vs {at_mean}", f.beta0);
+        (0..n).map(|i| (slope[i] - beta[i]).abs()).fold(0.0, f64::max)
+    }
+
+    /// With `r = n` the projections span the input space and the regression converges to
+    /// ordinary least squares. The incremental statistics mix samples projected on earlier
+    /// estimates of the directions, an `O(1/√N)` transient with λ = 1 (λ < 1 forgets it),
+    /// so the test checks the error against OLS and that it shrinks with the data.
+    #[test]
+    fn full_rank_pls_converges_to_ordinary_least_squares() {
+        let early = pls_vs_ols_slope_error(5_000);
+        let late = pls_vs_ols_slope_error(320_000);
+        assert!(late < 0.02, "slope error against OLS after 320k samples: {late}");
+        assert!(late < 0.5 * early, "no convergence: {early} -> {late}");
+    }
+
+    #[test]
+    fn one_projection_finds_the_gradient_on_spherical_inputs() {
+        let n = 6;
+        let mut rng = Pcg64::seed_from_u64(2);
+        let grad = [0.3, -1.2, 0.0, 0.8, 0.5, -0.1];
+        let norm = grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut f = field(n, 1);
+        let mut trace = Trace::new(n, 1);
+        for _ in 0..100_000 {
+            let x: Vec<f64> = (0..n).map(|_| rng.sample(StandardNormal)).collect();
+            let noise: f64 = rng.sample(StandardNormal);
+            let y = grad.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + 0.05 * noise;
+            f.update_regression(&x, y, 1.0, false, &mut trace);
+        }
+        let u = &f.proj[0].u;
+        let cos = dot(u, &grad) / (f.proj[0].u_norm * norm);
+        assert!(cos > 0.999, "cos(u, gradient) = {cos}");
+        let mut slope = vec![0.0; n];
+        f.local_slope(1, &mut vec![0.0; n], &mut slope);
+        for i in 0..n {
+            assert!((slope[i] - grad[i]).abs() < 0.02, "{slope:?}");
+        }
+    }
+
+    #[test]
+    fn the_update_residual_is_the_updated_local_prediction() {
+        let n = 3;
+        let mut rng = Pcg64::seed_from_u64(3);
+        let mut f = field(n, 2);
+        let mut trace = Trace::new(n, 2);
+        let mut z = vec![0.0; n];
+        for _ in 0..200 {
+            let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let y = x[0].sin() + x[1] * x[2];
+            let w = rng.random_range(0.1..1.0);
+            f.update_regression(&x, y, w, false, &mut trace);
+            let pred = f.predict_local(&x, 2, &mut z, |_, _| {});
+            assert!((y - trace.res[2] - pred).abs() < 1e-12);
+        }
+    }
+}

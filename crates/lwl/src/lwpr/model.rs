@@ -57,7 +57,7 @@ impl PartialEq for UpdateScratch {
 }
 
 impl UpdateScratch {
-    fn new(p: &LwprParams, storage: usize) -> Self {
+    pub(crate) fn new(p: &LwprParams, storage: usize) -> Self {
         let n = p.n_in;
         UpdateScratch {
             xn: vec![0.0; n],

@@ -283,3 +283,57 @@ fn scan_any(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lwpr::model::UpdateScratch;
+
+    fn scratch(p: &LwprParams) -> UpdateScratch {
+        UpdateScratch::new(p, p.initial_metric().unwrap().storage_len())
+    }
+
+    fn learn(out: &mut OutputModel, p: &LwprParams, s: &mut UpdateScratch, x: &[f64], y: f64) {
+        s.xn.copy_from_slice(x);
+        out.update(y, p, &p.initial_metric().unwrap(), s);
+    }
+
+    #[test]
+    fn a_new_field_copies_the_metric_of_a_nearby_field_else_starts_from_init_d() {
+        let p = LwprParams::new(1, 1).init_d(1.0).w_gen(0.5).update_d(false);
+        let mut s = scratch(&p);
+        let mut out = OutputModel::new(1);
+        learn(&mut out, &p, &mut s, &[0.0], 0.0);
+        // Give the first field a metric of its own, then create a second one nearby
+        // (activation 0.2 > 0.1·w_gen): it copies that metric.
+        out.fields[0].metric = Metric::diagonal(&[2.0]).unwrap();
+        out.diags[0] = 2.0;
+        learn(&mut out, &p, &mut s, &[1.27], 0.0);
+        assert_eq!(out.fields.len(), 2);
+        assert_eq!(out.fields[1].metric.d(), &[2.0]);
+        // Far from both (activation < 0.1·w_gen): init_d.
+        learn(&mut out, &p, &mut s, &[10.0], 0.0);
+        assert_eq!(out.fields.len(), 3);
+        assert_eq!(out.fields[2].metric.d(), &[1.0]);
+        assert_eq!(out.centers, vec![0.0, 1.27, 10.0]);
+    }
+
+    #[test]
+    fn of_two_fields_activated_above_w_prune_the_smaller_one_goes() {
+        let p = LwprParams::new(1, 1).init_d(1.0).w_gen(0.2).w_prune(0.6).update_d(false);
+        let mut s = scratch(&p);
+        let mut out = OutputModel::new(1);
+        learn(&mut out, &p, &mut s, &[0.0], 0.0);
+        learn(&mut out, &p, &mut s, &[2.0], 0.0);
+        assert_eq!(out.fields.len(), 2);
+        // Field 1 becomes the smaller (larger det D), yet both stay activated above 0.6 at x = 1.
+        out.fields[1].metric = Metric::diagonal(&[1.01]).unwrap();
+        out.diags[1] = 1.01;
+        let kept_center = out.fields[0].c.clone();
+        learn(&mut out, &p, &mut s, &[1.0], 0.0);
+        assert_eq!(out.fields.len(), 1);
+        assert_eq!(out.fields[0].c, kept_center);
+        assert_eq!(out.centers, kept_center);
+        assert_eq!(out.diags, vec![1.0]);
+    }
+}

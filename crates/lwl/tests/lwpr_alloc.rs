@@ -1,0 +1,104 @@
+//! `update` and `predict` allocate nothing after warm-up, except when an update creates a
+//! field or a projection (a counting allocator proves it).
+
+use lwl::LwprParams;
+use lwl::datasets::{CrossBenchmark, CrossDim};
+use lwl::lwpr::Prediction;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: defers to the system allocator; only counts calls made on a counting thread.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+fn counted<T>(f: impl FnOnce() -> T) -> (T, usize) {
+    COUNT.with(|c| c.set(0));
+    COUNTING.with(|c| c.set(true));
+    let out = f();
+    COUNTING.with(|c| c.set(false));
+    (out, COUNT.with(Cell::get))
+}
+
+fn structure(m: &lwl::Lwpr) -> (Vec<usize>, usize) {
+    let proj = (0..m.n_out()).map(|j| m.fields(j).map(|f| f.n_projections()).sum::<usize>()).sum();
+    (m.n_fields(), proj)
+}
+
+#[test]
+fn update_and_predict_allocate_nothing_after_warm_up() {
+    for (dim, diag, meta) in [(CrossDim::D2, true, false), (CrossDim::D10, false, true)] {
+        let mut bench = CrossBenchmark::new(dim, 1);
+        let n = dim.n_in();
+        let train = bench.training(20_000);
+        let test = bench.test();
+        let mut model = LwprParams::new(n, 1)
+            .init_d(50.0)
+            .w_gen(0.2)
+            .diag_only(diag)
+            .meta(meta)
+            .build()
+            .unwrap();
+        let mut yp = [0.0];
+        for i in 0..15_000 {
+            model.update(train.xi(i), train.yi(i), &mut yp).unwrap();
+        }
+        let mut out = Prediction::new(n, 1);
+        let mut y = [0.0];
+        model.predict(test.xi(0), &mut y).unwrap(); // per-thread scratch grows here, once
+        // An update may allocate only when it creates a field or a projection.
+        let mut creating_updates = 0;
+        for i in 15_000..20_000 {
+            let before = structure(&model);
+            let (_, allocations) =
+                counted(|| model.update(train.xi(i), train.yi(i), &mut yp).unwrap());
+            if structure(&model) != before {
+                creating_updates += 1;
+            } else {
+                assert_eq!(
+                    allocations, 0,
+                    "{dim:?}: update {i} allocated {allocations} times without creating anything"
+                );
+            }
+        }
+        assert!(
+            creating_updates < 500,
+            "{dim:?}: the model kept growing ({creating_updates} creating updates)"
+        );
+        let (_, allocations) = counted(|| {
+            for i in 0..test.len() {
+                model.predict(test.xi(i), &mut y).unwrap();
+                model.predict_detailed(test.xi(i), &mut out).unwrap();
+            }
+        });
+        assert_eq!(allocations, 0, "{dim:?}: {allocations} allocations in predict after warm-up");
+    }
+}
