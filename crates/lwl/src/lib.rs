@@ -23,3 +23,8 @@ pub use lwpr::{Lwpr, LwprParams};
 pub use metric::Metric;
 pub use norm::Normalization;
 pub use table::Table;
+
+/// The README's Rust examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+struct ReadmeDoctests;

@@ -35,6 +35,8 @@ impl MetricScratch {
 const MAX_LEVERAGE: f64 = 0.99;
 /// Bounds of the IDBD log learning rates.
 const LOG_ALPHA_MIN: f64 = -10.0;
+/// Largest relative change of a diagonal entry of `M` in one step.
+const MAX_RELATIVE_DIAGONAL_STEP: f64 = 0.3;
 const LOG_ALPHA_MAX: f64 = 10.0;
 
 /// `Σ_i ∂J_1,r/∂w` and (for IDBD) `Σ_i ∂²J_1,r/∂w²` summed over the projections.
@@ -191,7 +193,7 @@ impl Field {
                     0.0
                 };
                 let h = if rule.meta { Some(&mut self.meta_h[i]) } else { None };
-                m[i] -= rule.step(g, g2, &mut self.alpha[i], h);
+                m[i] -= rule.step(g, g2, rule.diagonal_limit(mi), &mut self.alpha[i], h);
             }
         } else {
             // Full metric, learned entries k ≤ l: ∂q/∂M_kl = 2 dx_l (M dx)_k,
@@ -226,7 +228,8 @@ impl Field {
                         0.0
                     };
                     let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
-                    let step = rule.step(g, g2, &mut self.alpha[idx], h);
+                    let limit = if k == l { rule.diagonal_limit(m[idx]) } else { rule.max_step };
+                    let step = rule.step(g, g2, limit, &mut self.alpha[idx], h);
                     // The penalty terms of later entries must see M before this step.
                     buf.dq[idx] = step;
                 }
@@ -249,12 +252,21 @@ struct StepRule {
 }
 
 impl StepRule {
+    /// Step limit of a diagonal entry `M_kk`: besides `0.1·max|M|`, at most `30 %` of its
+    /// own size, so that a young field's noisy gradient cannot drive `M_kk` into the
+    /// stationary point `M_kk = 0` (an infinitely wide field whose gradient vanishes) in a
+    /// few steps.
+    #[inline]
+    fn diagonal_limit(&self, m_kk: f64) -> f64 {
+        self.max_step.min(MAX_RELATIVE_DIAGONAL_STEP * m_kk.abs())
+    }
+
     /// The change to subtract from `M_kl`, updating its learning rate `alpha` (and with IDBD
     /// its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
     /// `h ← h [1 − α g2]⁺ − α g`). A step larger than `0.1·max|M|` is not taken and halves
     /// the learning rate instead; a non-finite gradient is ignored.
     #[inline]
-    fn step(&self, g: f64, g2: f64, alpha: &mut f64, h: Option<&mut f64>) -> f64 {
+    fn step(&self, g: f64, g2: f64, limit: f64, alpha: &mut f64, h: Option<&mut f64>) -> f64 {
         if !g.is_finite() {
             return 0.0;
         }
@@ -270,7 +282,7 @@ impl StepRule {
                 };
                 *alpha = (*alpha * factor).clamp(LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
                 let step = *alpha * g;
-                if step.abs() > self.max_step {
+                if step.abs() > limit {
                     *alpha *= 0.5;
                     return 0.0;
                 }
@@ -280,7 +292,7 @@ impl StepRule {
             }
             None => {
                 let step = *alpha * g;
-                if step.abs() > self.max_step {
+                if step.abs() > limit {
                     *alpha *= 0.5;
                     return 0.0;
                 }
