@@ -32,6 +32,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         seed: args.seed,
         sets: crate::demo::demo_settings(),
         checkpoints: 20,
+        latency: 0,
         json: false,
     };
     println!("LWPR learning the 2-D cross function from 500 noisy points (seed {}).", args.seed);

@@ -71,9 +71,41 @@ pub struct EvalArgs {
     /// Number of learning-curve points of a stream run.
     #[arg(long, default_value_t = 20)]
     pub checkpoints: usize,
+    /// After training, time this many single update and prediction calls and report their
+    /// latency percentiles.
+    #[arg(long, default_value_t = 0)]
+    pub latency: usize,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Latency percentiles of single calls, in µs.
+#[derive(Debug, Clone, Serialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+    pub mean: f64,
+}
+
+impl Percentiles {
+    /// From per-call durations in µs.
+    pub fn of(mut us: Vec<f64>) -> Percentiles {
+        us.sort_by(f64::total_cmp);
+        let at = |q: f64| us[((us.len() as f64 - 1.0) * q).round() as usize];
+        let mean = us.iter().sum::<f64>() / us.len() as f64;
+        Percentiles { p50: at(0.5), p99: at(0.99), p999: at(0.999), max: us[us.len() - 1], mean }
+    }
+}
+
+/// Latency of single calls after training.
+#[derive(Debug, Clone, Serialize)]
+pub struct Latency {
+    pub calls: usize,
+    pub update_us: Percentiles,
+    pub predict_us: Percentiles,
 }
 
 /// One point of a learning curve.
@@ -110,6 +142,9 @@ pub struct Report {
     pub curve: Vec<CurvePoint>,
     /// Learner-specific figures (see `Learner::diagnostics`).
     pub diagnostics: std::collections::BTreeMap<String, f64>,
+    /// With `--latency N`: percentiles of N single update and prediction calls.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency: Option<Latency>,
 }
 
 /// Where training samples come from.
@@ -344,6 +379,13 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
     let (presentations, spent, curve) = train(model.as_mut(), &mut problem, args.seed, &bar)?;
     bar.finish_and_clear();
     let (nmse, predict_us) = test(model.as_ref(), &problem.test)?;
+    let diagnostics = model.diagnostics().into_iter().collect();
+    let (n_rfs, mean_projections) = (model.n_fields(), model.mean_projections());
+    let latency = if args.latency > 0 {
+        Some(measure_latency(model.as_mut(), &mut problem, args.latency, args.seed)?)
+    } else {
+        None
+    };
     Ok(Report {
         algo: args.algo.clone(),
         dataset: problem.name.clone(),
@@ -358,14 +400,48 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
         n_test: problem.test.len(),
         nmse_mean: lwl::metrics::mean(&nmse),
         nmse,
-        n_rfs: model.n_fields(),
-        mean_projections: model.mean_projections(),
+        n_rfs,
+        mean_projections,
         train_s: spent.as_secs_f64(),
         update_us: spent.as_secs_f64() * 1e6 / presentations.max(1) as f64,
         predict_us,
         curve,
-        diagnostics: model.diagnostics().into_iter().collect(),
+        diagnostics,
+        latency,
     })
+}
+
+/// Times `calls` single updates (on fresh or recycled training samples) and `calls` single
+/// predictions (cycling through the test set).
+fn measure_latency(
+    model: &mut dyn Learner,
+    problem: &mut Problem,
+    calls: usize,
+    seed: u64,
+) -> Result<Latency> {
+    let data = match &mut problem.train {
+        TrainSource::Fixed { data, .. } => data.clone(),
+        TrainSource::Stream { bench, irrelevant, .. } => {
+            let mut rng = Pcg64::seed_from_u64(seed ^ 0x1A7E);
+            bench.training(calls).with_noise_inputs(*irrelevant, CROSS_IRRELEVANT_SD, &mut rng)
+        }
+    };
+    let mut update = Vec::with_capacity(calls);
+    for i in 0..calls {
+        let k = i % data.len();
+        let start = Instant::now();
+        model.learn(data.xi(k), data.yi(k))?;
+        update.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    let mut predict = Vec::with_capacity(calls);
+    let mut y = vec![0.0; problem.test.n_out];
+    for i in 0..calls {
+        let k = i % problem.test.len();
+        let start = Instant::now();
+        model.predict(problem.test.xi(k), &mut y)?;
+        predict.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    Ok(Latency { calls, update_us: Percentiles::of(update), predict_us: Percentiles::of(predict) })
 }
 
 /// Prints a readable summary.
