@@ -131,6 +131,64 @@ impl Trace {
     }
 }
 
+/// The input dimension of a hot loop: known at compile time for the small dimensions where
+/// loop overhead would dominate (the loops then unroll and lose their bounds checks), or at
+/// run time. One generic body serves both.
+pub(crate) trait Dim: Copy {
+    /// The dimension.
+    fn n(self) -> usize;
+}
+
+/// A compile-time dimension.
+#[derive(Clone, Copy)]
+pub(crate) struct Fixed<const N: usize>;
+
+impl<const N: usize> Dim for Fixed<N> {
+    #[inline(always)]
+    fn n(self) -> usize {
+        N
+    }
+}
+
+/// A run-time dimension.
+#[derive(Clone, Copy)]
+pub(crate) struct Dynamic(pub usize);
+
+impl Dim for Dynamic {
+    #[inline(always)]
+    fn n(self) -> usize {
+        self.0
+    }
+}
+
+/// Runs `$body` with `$d` bound to the [`Dim`] for `$n` (fixed for 1-4).
+macro_rules! with_dim {
+    ($n:expr, $d:ident => $body:expr) => {
+        match $n {
+            1 => {
+                let $d = $crate::lwpr::field::Fixed::<1>;
+                $body
+            }
+            2 => {
+                let $d = $crate::lwpr::field::Fixed::<2>;
+                $body
+            }
+            3 => {
+                let $d = $crate::lwpr::field::Fixed::<3>;
+                $body
+            }
+            4 => {
+                let $d = $crate::lwpr::field::Fixed::<4>;
+                $body
+            }
+            n => {
+                let $d = $crate::lwpr::field::Dynamic(n);
+                $body
+            }
+        }
+    };
+}
+
 impl Field {
     /// A new field at `c` with metric `metric` and `n_proj` projections.
     pub(crate) fn new(
@@ -185,7 +243,20 @@ impl Field {
         keep_z: bool,
         trace: &mut Trace,
     ) {
-        let n = self.c.len();
+        with_dim!(self.c.len(), d => self.update_regression_in(d, x, y, w, keep_z, trace))
+    }
+
+    #[inline(always)]
+    fn update_regression_in<D: Dim>(
+        &mut self,
+        d: D,
+        x: &[f64],
+        y: f64,
+        w: f64,
+        keep_z: bool,
+        trace: &mut Trace,
+    ) {
+        let n = d.n();
         let x = &x[..n];
         let lam = self.lambda;
         let w_new = lam * self.w_sum + w;
@@ -251,9 +322,21 @@ impl Field {
         x: &[f64],
         r_used: usize,
         z: &mut [f64],
+        each: impl FnMut(usize, f64),
+    ) -> f64 {
+        with_dim!(self.c.len(), d => self.predict_local_in(d, x, r_used, z, each))
+    }
+
+    #[inline(always)]
+    fn predict_local_in<D: Dim>(
+        &self,
+        d: D,
+        x: &[f64],
+        r_used: usize,
+        z: &mut [f64],
         mut each: impl FnMut(usize, f64),
     ) -> f64 {
-        let n = self.c.len();
+        let n = d.n();
         let (x, x0, z) = (&x[..n], &self.x0[..n], &mut z[..n]);
         for i in 0..n {
             z[i] = x[i] - x0[i];
