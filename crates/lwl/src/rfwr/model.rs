@@ -323,7 +323,11 @@ impl Rfwr {
     /// `M = ε M_def`, `ε = 1 + |N(0,1)|` (centre kept, everything else reset, as for a new
     /// field; keeping the old `β, P` was tried and learned more slowly). The paper
     /// prints the two-sided `|wMSE - m| > φ std` but motivates the rule by "excessively
-    /// large" errors; we test one-sided so an unusually good field is never reset.
+    /// large" errors; we test one-sided so an unusually good field is never reset. Only
+    /// fields the current sample activated are candidates: a field that receives no data
+    /// keeps the statistics it had when it last passed the test, and re-testing it against
+    /// a population that moved elsewhere (a shifted input distribution, §4.3) would make
+    /// learning in one region destroy fields in another.
     fn reinit_outliers(&mut self) {
         let penalty = self.params.penalty;
         let (mut count, mut sum, mut sum2) = (0usize, 0.0, 0.0);
@@ -345,7 +349,8 @@ impl Rfwr {
         }
         let limit = mean + self.params.outlier_phi * sd;
         for k in 0..self.fields.len() {
-            if self.fields[k].wmse(penalty).is_some_and(|v| v > limit) {
+            let active = self.scratch.w.get(k).is_some_and(|w| *w > 0.0);
+            if active && self.fields[k].wmse(penalty).is_some_and(|v| v > limit) {
                 self.reinit_field(k);
             }
         }
@@ -382,7 +387,43 @@ impl Rfwr {
             let (xn, rest) = buf.split_at_mut(n);
             let (dx, y_all) = rest.split_at_mut(n);
             self.norm.input(x, xn);
-            self.weighted_mean(xn, dx, y, y_all);
+            self.weighted_mean(xn, dx, y, y_all, None);
+        });
+        for (j, v) in y.iter_mut().enumerate() {
+            *v = self.norm.output_back(j, *v);
+        }
+        Ok(())
+    }
+
+    /// Like [`Rfwr::predict`], but the local models use only the slope coefficients of the
+    /// inputs where `use_input` is `true` (activations still use every input). This is the
+    /// paper's "Test1" of §4.2: predicting with `β_0` and the relevant inputs' coefficients.
+    ///
+    /// ```
+    /// use lwl::rfwr::RfwrParams;
+    /// // One wide field centred at the first sample, the origin.
+    /// let mut model = RfwrParams::new(2, 1).init_d(0.01).update_d(false).build().unwrap();
+    /// let mut y = [0.0];
+    /// for i in 0..200 {
+    ///     let (a, b) = ((i % 20) as f64 / 10.0 - 1.0, (i % 7) as f64 / 3.0 - 1.0);
+    ///     let (a, b) = if i == 0 { (0.0, 0.0) } else { (a, b) };
+    ///     model.update(&[a, b], &[1.0 + 3.0 * a + b], &mut y).unwrap();
+    /// }
+    /// model.predict(&[0.5, 0.5], &mut y).unwrap();
+    /// assert!((y[0] - 3.0).abs() < 1e-3);
+    /// model.predict_with_inputs(&[0.5, 0.5], &[false, true], &mut y).unwrap();
+    /// assert!((y[0] - 1.5).abs() < 1e-3);
+    /// ```
+    pub fn predict_with_inputs(&self, x: &[f64], use_input: &[bool], y: &mut [f64]) -> Result<()> {
+        let n = self.n_in();
+        check_vector("x", x, n)?;
+        check_len("use_input", use_input.len(), n)?;
+        check_len("y", y.len(), self.n_out())?;
+        with_scratch(2 * n + self.n_out(), |buf| {
+            let (xn, rest) = buf.split_at_mut(n);
+            let (dx, y_all) = rest.split_at_mut(n);
+            self.norm.input(x, xn);
+            self.weighted_mean(xn, dx, y, y_all, Some(use_input));
         });
         for (j, v) in y.iter_mut().enumerate() {
             *v = self.norm.output_back(j, *v);
@@ -399,6 +440,7 @@ impl Rfwr {
         dx: &mut [f64],
         y: &mut [f64],
         y_all: &mut [f64],
+        mask: Option<&[bool]>,
     ) -> (f64, f64, bool) {
         let m = self.n_out();
         let q_limit = self.params.kernel.q_limit(self.params.cutoff);
@@ -412,6 +454,13 @@ impl Rfwr {
             let trusted = self.is_trusted(field);
             if trusted {
                 sum_t += w;
+            }
+            if let Some(mask) = mask {
+                for (d, keep) in dx.iter_mut().zip(mask) {
+                    if !keep {
+                        *d = 0.0;
+                    }
+                }
             }
             for j in 0..m {
                 let v = w * local_output(field, dx, j);
@@ -480,7 +529,7 @@ impl Rfwr {
             let (dx, rest) = rest.split_at_mut(n);
             let (ddx, y_all) = rest.split_at_mut(n);
             self.norm.input(x, xn);
-            let (sum_w, max_w, use_all) = self.weighted_mean(xn, dx, &mut out.y, y_all);
+            let (sum_w, max_w, use_all) = self.weighted_mean(xn, dx, &mut out.y, y_all, None);
             out.max_activation = max_w;
             out.sum_activation = sum_w;
             out.confidence.fill(0.0);

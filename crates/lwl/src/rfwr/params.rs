@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 /// | `penalty` | 1e-7 | `γ` of eq. 12 |
 /// | `w_gen` | 0.1 | create a field when no activation exceeds this |
 /// | `w_prune` | 0.9 | prune when two activations exceed this |
-/// | `init_lambda`, `final_lambda`, `tau_lambda` | 0.999, 0.99999, 0.9999 | forgetting schedule `λ ← τλ + λ_f(1-τ)` |
+/// | `init_lambda`, `final_lambda`, `tau_lambda` | 0.995, 0.99999, 0.9999 | forgetting schedule `λ ← τλ + λ_f(1-τ)` |
 /// | `diag_only` | false | learn only the diagonal of `M` |
 /// | `meta`, `meta_rate` | false, 0.05 | IDBD second-order learning rates (§3.2) and its `θ` |
 /// | `init_ridge` | 0.001 | ridge `r_i` of the inputs: one value or `n` values (`P_ii = 1/r_i²`) |
@@ -136,7 +136,7 @@ impl RfwrParams {
             penalty: 1e-7,
             w_gen: 0.1,
             w_prune: 0.9,
-            init_lambda: 0.999,
+            init_lambda: 0.995,
             final_lambda: 0.99999,
             tau_lambda: 0.9999,
             diag_only: false,

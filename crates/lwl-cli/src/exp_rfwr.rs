@@ -1,0 +1,430 @@
+//! The experiments of Schaal & Atkeson, *Constructive Incremental Learning From Only Local
+//! Information*, §4.1-4.3: the cross function with its penalty sweep (Figure 5b),
+//! irrelevant inputs (Figure 6) and shifting input distributions (Figure 8).
+
+use crate::experiment::{ExperimentArgs, Output, mean_sd};
+use anyhow::Result;
+use lwl::datasets::{self, CrossBenchmark, CrossDim, Dataset};
+use lwl::rfwr::{Rfwr, RfwrParams};
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use rand_pcg::Pcg64;
+use serde_json::json;
+use std::fmt::Write;
+
+/// §4.1's settings: `M_def = 5I` (`D = 25I`), `w_gen = 0.1`, `w_prune = 0.9`.
+fn paper_params(n_in: usize, penalty: f64, seed: u64) -> RfwrParams {
+    RfwrParams::new(n_in, 1).init_d(25.0).penalty(penalty).w_gen(0.1).w_prune(0.9).seed(seed)
+}
+
+fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
+    let mut pred = vec![0.0; test.len()];
+    for (i, p) in pred.iter_mut().enumerate() {
+        model.predict(test.xi(i), std::slice::from_mut(p))?;
+    }
+    Ok(lwl::metrics::nmse(&pred, &test.y, 1)[0])
+}
+
+/// Trains for `epochs` reshuffled passes (the order generator matches `lwl eval`), calling
+/// `each` after every epoch.
+fn train_epochs(
+    model: &mut Rfwr,
+    data: &Dataset,
+    epochs: usize,
+    seed: u64,
+    mut each: impl FnMut(&Rfwr) -> Result<()>,
+) -> Result<()> {
+    let mut order_rng = Pcg64::seed_from_u64(seed ^ 0x0D0E_0000);
+    let mut idx: Vec<usize> = (0..data.len()).collect();
+    let mut y_pred = [0.0];
+    for _ in 0..epochs {
+        idx.shuffle(&mut order_rng);
+        for &i in &idx {
+            model.update(data.xi(i), data.yi(i), &mut y_pred)?;
+        }
+        each(model)?;
+    }
+    Ok(())
+}
+
+/// Epochs shown in the readable tables.
+fn shown_epochs(epochs: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = [1, 2, 5, 10, 20, 30, 40, 50, 100, 200, 500, 1000]
+        .into_iter()
+        .filter(|e| *e < epochs)
+        .collect();
+    v.push(epochs);
+    v
+}
+
+/// `rfwr-cross`: one run at `γ = 1e-7` plus the sweep over `γ`.
+pub fn cross(args: &ExperimentArgs) -> Result<Output> {
+    let epochs = args.epochs.unwrap_or(50).max(1);
+    let trials = args.trials.unwrap_or(10).max(1);
+    let run_one = |penalty: f64, seed: u64| -> Result<(Vec<f64>, Vec<usize>)> {
+        let mut bench = CrossBenchmark::new(CrossDim::D2, seed);
+        let train = bench.training(500);
+        let test = bench.test();
+        let mut model = paper_params(2, penalty, seed).build()?;
+        let (mut curve, mut fields) = (Vec::new(), Vec::new());
+        train_epochs(&mut model, &train, epochs, seed, |m| {
+            curve.push(nmse(m, &test)?);
+            fields.push(m.n_fields());
+            Ok(())
+        })?;
+        Ok((curve, fields))
+    };
+    let (curve, fields) = run_one(1e-7, args.seed)?;
+    let mut text = String::new();
+    writeln!(
+        text,
+        "rfwr-cross: 500 noisy points of the cross function, {epochs} epochs, D_def = 25 I, \
+         gamma = 1e-7, w_gen 0.1, w_prune 0.9 (seed {})",
+        args.seed
+    )?;
+    writeln!(text, "paper: nMSE 0.02 after 50 epochs; 16 fields after 1 epoch, 48 after 50")?;
+    writeln!(text, "{:>8} {:>10} {:>8}", "epoch", "nMSE", "fields")?;
+    for e in shown_epochs(epochs) {
+        writeln!(text, "{:>8} {:>10.4} {:>8}", e, curve[e - 1], fields[e - 1])?;
+    }
+    let penalties = [1e-6, 1e-7, 1e-8, 1e-10];
+    let mut sweep = Vec::new();
+    writeln!(text, "\npenalty sweep (Figure 5b): mean ± sd over {trials} trials (seeds {}..)", args.seed)?;
+    writeln!(text, "{:>8} {:>8} {:>20} {:>16}", "gamma", "epoch", "nMSE", "fields")?;
+    for &penalty in &penalties {
+        let mut curves = Vec::new();
+        let mut counts = Vec::new();
+        for t in 0..trials {
+            let (c, f) = run_one(penalty, args.seed + t as u64)?;
+            curves.push(c);
+            counts.push(f);
+        }
+        let per_epoch = |k: usize| {
+            let n: Vec<f64> = curves.iter().map(|c| c[k]).collect();
+            let f: Vec<f64> = counts.iter().map(|c| c[k] as f64).collect();
+            (mean_sd(&n), mean_sd(&f))
+        };
+        let stats: Vec<_> = (0..epochs).map(per_epoch).collect();
+        for e in shown_epochs(epochs) {
+            let ((nm, ns), (fm, fs)) = stats[e - 1];
+            writeln!(
+                text,
+                "{:>8.0e} {:>8} {:>11.4} ± {:<6.4} {:>7.1} ± {:<5.1}",
+                penalty, e, nm, ns, fm, fs
+            )?;
+        }
+        sweep.push(json!({
+            "penalty": penalty,
+            "nmse_mean": stats.iter().map(|s| s.0.0).collect::<Vec<_>>(),
+            "nmse_sd": stats.iter().map(|s| s.0.1).collect::<Vec<_>>(),
+            "n_rfs_mean": stats.iter().map(|s| s.1.0).collect::<Vec<_>>(),
+            "n_rfs_sd": stats.iter().map(|s| s.1.1).collect::<Vec<_>>(),
+        }));
+    }
+    let json = json!({
+        "experiment": "rfwr-cross",
+        "seed": args.seed,
+        "epochs": epochs,
+        "trials": trials,
+        "run": { "penalty": 1e-7, "nmse": curve, "n_rfs": fields },
+        "sweep": sweep,
+        "paper": { "nmse": 0.02, "n_rfs_epoch1": 16, "n_rfs": 48 },
+        "summary": {
+            "nmse": curve[epochs - 1],
+            "n_rfs": fields[epochs - 1],
+            "n_rfs_epoch1": fields[0],
+        },
+    });
+    Ok(Output { json, text })
+}
+
+/// A walk with `N(0, step²)` increments reflected into `[-0.1, 0.1]`.
+fn brownian(state: &mut f64, rng: &mut Pcg64, step: &Normal<f64>) -> f64 {
+    let mut v = *state + step.sample(rng);
+    if v > 0.1 {
+        v = 0.2 - v;
+    }
+    if v < -0.1 {
+        v = -0.2 - v;
+    }
+    *state = v.clamp(-0.1, 0.1);
+    *state
+}
+
+/// The three irrelevant inputs of §4.2 for input `x1`: a near-constant `N(0.1, 0.001)`, a
+/// Brownian walk in `[-0.1, 0.1]`, and `x1 + N(0, 0.0025)` (second arguments are variances).
+struct Irrelevant {
+    constant: Normal<f64>,
+    copy_noise: Normal<f64>,
+    step: Normal<f64>,
+    walk: f64,
+}
+
+impl Irrelevant {
+    fn new() -> Self {
+        Irrelevant {
+            constant: Normal::new(0.1, 0.001f64.sqrt()).expect("valid"),
+            copy_noise: Normal::new(0.0, 0.05).expect("valid"),
+            step: Normal::new(0.0, 0.02).expect("valid"),
+            walk: 0.0,
+        }
+    }
+
+    fn row(&mut self, x1: f64, x2: f64, offset: f64, rng: &mut Pcg64) -> [f64; 5] {
+        let c = self.constant.sample(rng);
+        let b = brownian(&mut self.walk, rng, &self.step);
+        let copy = x1 + self.copy_noise.sample(rng);
+        [x1, x2, c + offset, b + offset, copy + offset]
+    }
+}
+
+/// `rfwr-irrelevant`: §4.2, Figure 6.
+pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
+    let epochs = args.epochs.unwrap_or(IRRELEVANT_EPOCHS).max(1);
+    let trials = args.trials.unwrap_or(10).max(1);
+    let (mut test1, mut test2, mut fields) = (Vec::new(), Vec::new(), Vec::new());
+    let mut coef: [Vec<f64>; 3] = Default::default();
+    let mut ridge: [Vec<f64>; 5] = Default::default();
+    for t in 0..trials {
+        let seed = args.seed + t as u64;
+        let mut rng = Pcg64::seed_from_u64(seed ^ 0x1AA0_0000);
+        let noise = Normal::new(0.0, 0.05).expect("valid");
+        let mut inputs = Irrelevant::new();
+        let mut train = Dataset::new(5, 1);
+        for _ in 0..500 {
+            let (x1, x2) = (rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0));
+            let row = inputs.row(x1, x2, 0.0, &mut rng);
+            train.push(&row, &[datasets::cross(x1, x2) + noise.sample(&mut rng)]);
+        }
+        let params = paper_params(5, 1e-7, seed).init_ridge(0.25).update_ridge(true);
+        let mut model = params.build()?;
+        train_epochs(&mut model, &train, epochs, seed, |_| Ok(()))?;
+        // Test1: the grid with the irrelevant inputs at their typical values, predicting
+        // with beta_0, beta_1, beta_2 only.
+        let (mut p1, mut p2, mut target) = (Vec::new(), Vec::new(), Vec::new());
+        let mut test_inputs = Irrelevant::new();
+        let use_input = [true, true, false, false, false];
+        for i in 0..41 {
+            for j in 0..41 {
+                let (x1, x2) = (-1.0 + 0.05 * i as f64, -1.0 + 0.05 * j as f64);
+                let mut y = [0.0];
+                model.predict_with_inputs(&[x1, x2, 0.1, 0.0, x1], &use_input, &mut y)?;
+                p1.push(y[0]);
+                let row = test_inputs.row(x1, x2, 0.1, &mut rng);
+                model.predict(&row, &mut y)?;
+                p2.push(y[0]);
+                target.push(datasets::cross(x1, x2));
+            }
+        }
+        test1.push(lwl::metrics::nmse(&p1, &target, 1)[0]);
+        test2.push(lwl::metrics::nmse(&p2, &target, 1)[0]);
+        fields.push(model.n_fields() as f64);
+        for f in model.fields() {
+            for (k, c) in coef.iter_mut().enumerate() {
+                c.push(f.beta[2 + k]);
+            }
+            for (k, r) in ridge.iter_mut().enumerate() {
+                r.push(f.ridge[k]);
+            }
+        }
+    }
+    let (t1m, t1s) = mean_sd(&test1);
+    let (t2m, t2s) = mean_sd(&test2);
+    let all: Vec<f64> = coef.iter().flatten().copied().collect();
+    let abs: Vec<f64> = all.iter().map(|v| v.abs()).collect();
+    let (abs_m, abs_s) = mean_sd(&abs);
+    let names = ["beta_3 (constant)", "beta_4 (brownian)", "beta_5 (copy of x)"];
+    let mut text = String::new();
+    writeln!(
+        text,
+        "rfwr-irrelevant: cross function + 3 irrelevant inputs, 500 points, noise N(0, 0.0025), \
+         ridge initialised at 0.25, {epochs} epochs (paper: 1000), {trials} trials (seeds {}..)",
+        args.seed
+    )?;
+    writeln!(text, "{:>36} {:>10} {:>10}", "", "mean", "sd")?;
+    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "Test1 nMSE (beta_0..beta_2 only)", t1m, t1s)?;
+    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "Test2 nMSE (irrelevant inputs +0.1)", t2m, t2s)?;
+    let mut coef_json = Vec::new();
+    for (name, c) in names.iter().zip(&coef) {
+        let (m, s) = mean_sd(c);
+        writeln!(text, "{:>36} {:>10.4} {:>10.4}", name, m, s)?;
+        coef_json.push(json!({ "name": name, "mean": m, "sd": s }));
+    }
+    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "|irrelevant beta|", abs_m, abs_s)?;
+    let ridge_means: Vec<f64> = ridge.iter().map(|r| mean_sd(r).0).collect();
+    writeln!(
+        text,
+        "{:>36} {}",
+        "mean ridge r per input",
+        ridge_means.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" ")
+    )?;
+    writeln!(text, "{:>36} {:>10.1}", "fields", mean_sd(&fields).0)?;
+    let json = json!({
+        "experiment": "rfwr-irrelevant",
+        "seed": args.seed,
+        "epochs": epochs,
+        "trials": trials,
+        "test1_nmse": test1,
+        "test2_nmse": test2,
+        "irrelevant_coefficients": coef_json,
+        "ridge_mean_per_input": ridge_means,
+        "n_rfs": fields,
+        "summary": {
+            "test1_nmse": t1m,
+            "test1_nmse_sd": t1s,
+            "test2_nmse": t2m,
+            "test2_nmse_sd": t2s,
+            "irrelevant_abs_beta": abs_m,
+            "irrelevant_abs_beta_sd": abs_s,
+        },
+    });
+    Ok(Output { json, text })
+}
+
+/// Default epochs of `rfwr-irrelevant` (the paper's 1000 take ~10× longer for the same
+/// picture; `--epochs 1000` runs them).
+const IRRELEVANT_EPOCHS: usize = 100;
+
+/// The x1 ranges of T1, T2, T3 (§4.3).
+const REGIONS: [(f64, f64); 3] = [(-1.0, -0.2), (-0.4, 0.4), (0.2, 1.0)];
+
+fn region_test(seen: &[usize]) -> Dataset {
+    let mut d = Dataset::new(2, 1);
+    for i in 0..41 {
+        for j in 0..41 {
+            let (x1, x2) = (-1.0 + 0.05 * i as f64, -1.0 + 0.05 * j as f64);
+            let inside = seen.iter().any(|&r| {
+                let (lo, hi) = REGIONS[r];
+                x1 >= lo - 1e-9 && x1 <= hi + 1e-9
+            });
+            if inside {
+                d.push(&[x1, x2], &[datasets::cross(x1, x2)]);
+            }
+        }
+    }
+    d
+}
+
+/// `rfwr-shift`: §4.3, Figure 8.
+pub fn shift(args: &ExperimentArgs) -> Result<Output> {
+    let points = args.points.unwrap_or(50_000).max(1);
+    let trials = args.trials.unwrap_or(10).max(1);
+    let checkpoints = 10;
+    let tests: Vec<Dataset> = (0..3).map(|r| region_test(&[r])).collect();
+    let seen_tests: Vec<Dataset> = (0..3).map(|p| region_test(&(0..=p).collect::<Vec<_>>())).collect();
+    let mut after_learned = vec![Vec::new(); 3];
+    let mut after_t3 = vec![Vec::new(); 3];
+    // by_phase[p][r]: nMSE on region r after phase p.
+    let mut by_phase = vec![vec![Vec::new(); 3]; 3];
+    let mut all_after_t3 = Vec::new();
+    let mut curves: Vec<Vec<f64>> = Vec::new();
+    let mut counts: Vec<Vec<f64>> = Vec::new();
+    for t in 0..trials {
+        let seed = args.seed + t as u64;
+        let mut rng = Pcg64::seed_from_u64(seed ^ 0x5A1F_0000);
+        let noise = Normal::new(0.0, 0.1).expect("valid");
+        let mut model = paper_params(2, 1e-7, seed).build()?;
+        let (mut curve, mut count) = (Vec::new(), Vec::new());
+        let mut y_pred = [0.0];
+        for (phase, &(lo, hi)) in REGIONS.iter().enumerate() {
+            for k in 0..points {
+                let x1 = rng.random_range(lo..hi);
+                let x2 = rng.random_range(-1.0..1.0);
+                let y = datasets::cross(x1, x2) + noise.sample(&mut rng);
+                model.update(&[x1, x2], &[y], &mut y_pred)?;
+                if (k + 1) % (points / checkpoints).max(1) == 0 {
+                    curve.push(nmse(&model, &seen_tests[phase])?);
+                    count.push(model.n_fields() as f64);
+                }
+            }
+            after_learned[phase].push(nmse(&model, &tests[phase])?);
+            for r in 0..=phase {
+                by_phase[phase][r].push(nmse(&model, &tests[r])?);
+            }
+        }
+        for r in 0..3 {
+            after_t3[r].push(nmse(&model, &tests[r])?);
+        }
+        all_after_t3.push(nmse(&model, &seen_tests[2])?);
+        curves.push(curve);
+        counts.push(count);
+    }
+    let learned: Vec<(f64, f64)> = after_learned.iter().map(|v| mean_sd(v)).collect();
+    let final_: Vec<(f64, f64)> = after_t3.iter().map(|v| mean_sd(v)).collect();
+    let (all_m, all_s) = mean_sd(&all_after_t3);
+    let mean_learned = lwl::metrics::mean(&learned.iter().map(|v| v.0).collect::<Vec<_>>());
+    let mut text = String::new();
+    writeln!(
+        text,
+        "rfwr-shift: {points} points on each of T1 = x1 in (-1,-0.2), T2 = (-0.4,0.4), \
+         T3 = (0.2,1), in turn; {trials} trials (seeds {}..)",
+        args.seed
+    )?;
+    writeln!(text, "{:>8} {:>24} {:>24}", "region", "nMSE right after learned", "nMSE after T3")?;
+    for r in 0..3 {
+        writeln!(
+            text,
+            "{:>8} {:>15.4} ± {:<6.4} {:>15.4} ± {:<6.4}",
+            format!("T{}", r + 1),
+            learned[r].0,
+            learned[r].1,
+            final_[r].0,
+            final_[r].1
+        )?;
+    }
+    writeln!(
+        text,
+        "T1∪T2∪T3 after T3: {all_m:.4} ± {all_s:.4} (ratio to the mean right-after value {:.2})",
+        all_m / mean_learned
+    )?;
+    writeln!(text, "\nnMSE per region after each phase (mean over trials)")?;
+    writeln!(text, "{:>10} {:>10} {:>10} {:>10}", "after", "T1", "T2", "T3")?;
+    let mut matrix = Vec::new();
+    for (p, row) in by_phase.iter().enumerate() {
+        let means: Vec<Option<f64>> =
+            row.iter().map(|v| (!v.is_empty()).then(|| mean_sd(v).0)).collect();
+        let cells: Vec<String> =
+            means.iter().map(|m| m.map_or("-".into(), |v| format!("{v:.4}"))).collect();
+        writeln!(text, "{:>10} {:>10} {:>10} {:>10}", format!("T{}", p + 1), cells[0], cells[1], cells[2])?;
+        matrix.push(means);
+    }
+    let n_points = curves[0].len();
+    let curve_stats: Vec<((f64, f64), (f64, f64))> = (0..n_points)
+        .map(|k| {
+            let n: Vec<f64> = curves.iter().map(|c| c[k]).collect();
+            let f: Vec<f64> = counts.iter().map(|c| c[k]).collect();
+            (mean_sd(&n), mean_sd(&f))
+        })
+        .collect();
+    writeln!(text, "\nlearning curve on the regions seen so far (Figure 8b)")?;
+    writeln!(text, "{:>12} {:>20} {:>16}", "points", "nMSE", "fields")?;
+    let step = (points / checkpoints).max(1);
+    for (k, ((nm, ns), (fm, fs))) in curve_stats.iter().enumerate() {
+        writeln!(text, "{:>12} {:>11.4} ± {:<6.4} {:>7.1} ± {:<5.1}", (k + 1) * step, nm, ns, fm, fs)?;
+    }
+    let json = json!({
+        "experiment": "rfwr-shift",
+        "seed": args.seed,
+        "points_per_phase": points,
+        "trials": trials,
+        "curve": {
+            "points": (1..=n_points).map(|k| k * step).collect::<Vec<_>>(),
+            "nmse_mean": curve_stats.iter().map(|s| s.0.0).collect::<Vec<_>>(),
+            "nmse_sd": curve_stats.iter().map(|s| s.0.1).collect::<Vec<_>>(),
+            "n_rfs_mean": curve_stats.iter().map(|s| s.1.0).collect::<Vec<_>>(),
+            "n_rfs_sd": curve_stats.iter().map(|s| s.1.1).collect::<Vec<_>>(),
+        },
+        "nmse_region_after_phase": matrix,
+        "nmse_each_after_learned_sd": learned.iter().map(|v| v.1).collect::<Vec<_>>(),
+        "nmse_each_after_t3": final_.iter().map(|v| v.0).collect::<Vec<_>>(),
+        "nmse_each_after_t3_sd": final_.iter().map(|v| v.1).collect::<Vec<_>>(),
+        "summary": {
+            "nmse_all_after_t3": all_m,
+            "nmse_all_after_t3_sd": all_s,
+            "nmse_each_after_learned": learned.iter().map(|v| v.0).collect::<Vec<_>>(),
+            "ratio_all_to_mean_learned": all_m / mean_learned,
+        },
+    });
+    Ok(Output { json, text })
+}

@@ -1,0 +1,61 @@
+//! `lwl experiment <name>`: reproduces a paper's experiment and prints its tables.
+
+use anyhow::{Result, bail};
+
+/// Names accepted by `lwl experiment`.
+pub const EXPERIMENTS: &[&str] = &["rfwr-cross", "rfwr-irrelevant", "rfwr-shift"];
+
+/// Arguments of `lwl experiment`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ExperimentArgs {
+    /// Experiment: rfwr-cross, rfwr-irrelevant, rfwr-shift.
+    pub name: String,
+    /// Base seed; trial `t` uses `seed + t`.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Number of trials of the repeated parts (default: the paper's 10).
+    #[arg(long)]
+    pub trials: Option<usize>,
+    /// Training epochs, where the experiment has epochs (default: the experiment's own).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Training points per phase of rfwr-shift (default 50,000).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What an experiment produces: its JSON object and its readable tables.
+pub struct Output {
+    pub json: serde_json::Value,
+    pub text: String,
+}
+
+/// `lwl experiment`.
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    let out = match args.name.as_str() {
+        "rfwr-cross" => crate::exp_rfwr::cross(args)?,
+        "rfwr-irrelevant" => crate::exp_rfwr::irrelevant(args)?,
+        "rfwr-shift" => crate::exp_rfwr::shift(args)?,
+        other => bail!("unknown experiment `{other}` (known: {})", EXPERIMENTS.join(", ")),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&out.json)?);
+    } else {
+        print!("{}", out.text);
+    }
+    Ok(())
+}
+
+/// Mean and population standard deviation.
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let m = lwl::metrics::mean(v);
+    let var = if v.is_empty() {
+        0.0
+    } else {
+        v.iter().map(|a| (a - m).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    (m, var.sqrt())
+}
