@@ -90,7 +90,11 @@ pub fn cross(args: &ExperimentArgs) -> Result<Output> {
     }
     let penalties = [1e-6, 1e-7, 1e-8, 1e-10];
     let mut sweep = Vec::new();
-    writeln!(text, "\npenalty sweep (Figure 5b): mean ± sd over {trials} trials (seeds {}..)", args.seed)?;
+    writeln!(
+        text,
+        "\npenalty sweep (Figure 5b): mean ± sd over {trials} trials (seeds {}..)",
+        args.seed
+    )?;
     writeln!(text, "{:>8} {:>8} {:>20} {:>16}", "gamma", "epoch", "nMSE", "fields")?;
     for &penalty in &penalties {
         let mut curves = Vec::new();
@@ -312,7 +316,8 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
     let trials = args.trials.unwrap_or(10).max(1);
     let checkpoints = 10;
     let tests: Vec<Dataset> = (0..3).map(|r| region_test(&[r])).collect();
-    let seen_tests: Vec<Dataset> = (0..3).map(|p| region_test(&(0..=p).collect::<Vec<_>>())).collect();
+    let seen_tests: Vec<Dataset> =
+        (0..3).map(|p| region_test(&(0..=p).collect::<Vec<_>>())).collect();
     let mut after_learned = vec![Vec::new(); 3];
     let mut after_t3 = vec![Vec::new(); 3];
     // by_phase[p][r]: nMSE on region r after phase p.
@@ -386,7 +391,14 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
             row.iter().map(|v| (!v.is_empty()).then(|| mean_sd(v).0)).collect();
         let cells: Vec<String> =
             means.iter().map(|m| m.map_or("-".into(), |v| format!("{v:.4}"))).collect();
-        writeln!(text, "{:>10} {:>10} {:>10} {:>10}", format!("T{}", p + 1), cells[0], cells[1], cells[2])?;
+        writeln!(
+            text,
+            "{:>10} {:>10} {:>10} {:>10}",
+            format!("T{}", p + 1),
+            cells[0],
+            cells[1],
+            cells[2]
+        )?;
         matrix.push(means);
     }
     let n_points = curves[0].len();
@@ -401,7 +413,15 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
     writeln!(text, "{:>12} {:>20} {:>16}", "points", "nMSE", "fields")?;
     let step = (points / checkpoints).max(1);
     for (k, ((nm, ns), (fm, fs))) in curve_stats.iter().enumerate() {
-        writeln!(text, "{:>12} {:>11.4} ± {:<6.4} {:>7.1} ± {:<5.1}", (k + 1) * step, nm, ns, fm, fs)?;
+        writeln!(
+            text,
+            "{:>12} {:>11.4} ± {:<6.4} {:>7.1} ± {:<5.1}",
+            (k + 1) * step,
+            nm,
+            ns,
+            fm,
+            fs
+        )?;
     }
     let json = json!({
         "experiment": "rfwr-shift",

@@ -26,7 +26,7 @@ impl Dataset {
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        if self.n_out == 0 { 0 } else { self.y.len() / self.n_out }
+        self.y.len().checked_div(self.n_out).unwrap_or(0)
     }
 
     /// Whether there are no samples.

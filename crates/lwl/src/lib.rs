@@ -12,9 +12,9 @@ pub mod kernel;
 pub mod learner;
 // pub mod lwpr;
 pub mod metric;
-pub mod rfwr;
 pub mod metrics;
 pub mod norm;
+pub mod rfwr;
 pub mod table;
 
 pub use error::{Error, Result};
@@ -22,6 +22,6 @@ pub use kernel::Kernel;
 pub use learner::Learner;
 // pub use lwpr::{Lwpr, LwprParams};
 pub use metric::Metric;
-pub use rfwr::{Rfwr, RfwrParams};
 pub use norm::Normalization;
+pub use rfwr::{Rfwr, RfwrParams};
 pub use table::Table;

@@ -319,7 +319,7 @@ fn cholesky_upper(d: &[f64], n: usize) -> Option<Vec<f64>> {
                 s -= m[k * n + i] * m[k * n + j];
             }
             if i == j {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return None;
                 }
                 m[i * n + i] = s.sqrt();

@@ -72,7 +72,7 @@ impl Normalization {
 /// Population standard deviation of each column of row-major data; 1 where it is zero or
 /// the data are empty.
 pub fn column_std(data: &[f64], cols: usize) -> Vec<f64> {
-    let rows = if cols == 0 { 0 } else { data.len() / cols };
+    let rows = data.len().checked_div(cols).unwrap_or(0);
     (0..cols)
         .map(|j| {
             if rows == 0 {

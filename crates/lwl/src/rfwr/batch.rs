@@ -269,7 +269,7 @@ pub fn invert(a: &[f64], n: usize) -> Result<Vec<f64>> {
         let piv = (col..n)
             .max_by(|&i, &j| m[i * n + col].abs().total_cmp(&m[j * n + col].abs()))
             .expect("non-empty");
-        if !(m[piv * n + col].abs() > 1e-300) {
+        if m[piv * n + col].is_nan() || m[piv * n + col].abs() <= 1e-300 {
             return Err(Error::Numerical("singular matrix in batch fit".into()));
         }
         for k in 0..n {

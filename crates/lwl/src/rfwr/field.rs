@@ -90,6 +90,33 @@ impl Field {
         }
     }
 
+    /// Resets everything but the centre, in place (no allocation), as [`Field::new`] would
+    /// with metric `metric` scaled so that `M = scale · M(metric)`.
+    pub fn reset(&mut self, metric: &Metric, scale: f64, ridge: &[f64], lambda: f64, alpha: f64) {
+        let n1 = self.n1();
+        for (v, d) in self.metric.m_mut().iter_mut().zip(metric.m()) {
+            *v = scale * d;
+        }
+        self.metric.refresh_d();
+        self.beta.fill(0.0);
+        self.p.fill(0.0);
+        for i in 0..n1 {
+            self.p[i * n1 + i] = 1.0 / (ridge[i] * ridge[i]);
+        }
+        self.ridge.copy_from_slice(ridge);
+        self.ridge_pending.fill(0.0);
+        self.lambda = lambda;
+        self.n_data = 0.0;
+        self.traces_on = false;
+        self.w_sum = 0.0;
+        self.e_out.fill(0.0);
+        self.h.fill(0.0);
+        self.r.fill(0.0);
+        self.alpha.fill(alpha);
+        self.meta_b.fill(alpha.ln());
+        self.meta_h.fill(0.0);
+    }
+
     /// `n + 1`.
     #[inline]
     pub fn n1(&self) -> usize {
@@ -232,7 +259,14 @@ impl Field {
     }
 
     /// The traces of eq. 16: `H ← λH + w x̃ e_cvᵀ/(1-h)`, `R ← λR + w² e_cvᵀe_cv x̃x̃ᵀ/(1-h)`.
-    pub(crate) fn update_h_r(&mut self, w: f64, lambda: f64, xt: &[f64], e_cv: &[f64], info: StepInfo) {
+    pub(crate) fn update_h_r(
+        &mut self,
+        w: f64,
+        lambda: f64,
+        xt: &[f64],
+        e_cv: &[f64],
+        info: StepInfo,
+    ) {
         let n1 = self.n1();
         let m = self.n_out();
         let inv = 1.0 / (1.0 - info.h);

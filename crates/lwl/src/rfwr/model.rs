@@ -144,8 +144,7 @@ impl Rfwr {
         let default_metric = params.default_metric().expect("checked");
         let ridge0 = params.ridge_inputs().expect("checked");
         let norm = params.normalization().expect("checked");
-        let scratch =
-            Scratch::new(params.n_in, params.n_out, default_metric.storage_len());
+        let scratch = Scratch::new(params.n_in, params.n_out, default_metric.storage_len());
         Rfwr {
             min_samples: params.min_samples_value(),
             rng: Pcg64::seed_from_u64(params.seed),
@@ -232,7 +231,7 @@ impl Rfwr {
             }
             let q = field.metric.quad_limited(&s.dx, q_limit);
             let w = if q > q_limit { 0.0 } else { p.kernel.weight(q) };
-            if !(w > p.cutoff) {
+            if w.is_nan() || w <= p.cutoff {
                 s.w[k] = 0.0;
                 continue;
             }
@@ -344,7 +343,7 @@ impl Rfwr {
         let mean = sum / count as f64;
         let var = (sum2 / count as f64 - mean * mean).max(0.0);
         let sd = var.sqrt();
-        if !(sd > 0.0) {
+        if sd.is_nan() || sd <= 0.0 {
             return;
         }
         let limit = mean + self.params.outlier_phi * sd;
@@ -359,20 +358,8 @@ impl Rfwr {
     pub(crate) fn reinit_field(&mut self, k: usize) {
         let z: f64 = self.rng.sample(StandardNormal);
         let eps = 1.0 + z.abs();
-        let mut metric = self.default_metric.clone();
-        for v in metric.m_mut() {
-            *v *= eps;
-        }
-        metric.refresh_d();
-        let c = std::mem::take(&mut self.fields[k].c);
-        self.fields[k] = Field::new(
-            &c,
-            metric,
-            &self.ridge0,
-            self.params.n_out,
-            self.params.init_lambda,
-            self.params.init_alpha,
-        );
+        let p = &self.params;
+        self.fields[k].reset(&self.default_metric, eps, &self.ridge0, p.init_lambda, p.init_alpha);
         self.stats.reinitialised += 1;
     }
 
@@ -718,5 +705,20 @@ impl Learner for Rfwr {
             ("reinitialised".into(), s.reinitialised as f64),
             ("skipped_updates".into(), s.skipped as f64),
         ]
+    }
+}
+
+#[cfg(test)]
+impl Rfwr {
+    /// Direct access to the fields, for tests that force a situation.
+    pub(crate) fn fields_mut(&mut self) -> &mut Vec<Field> {
+        &mut self.fields
+    }
+
+    /// Runs the outlier rule as if the last sample had activated the fields as in `active`.
+    pub(crate) fn run_outlier_rule(&mut self, active: &[f64]) {
+        self.ensure_scratch();
+        self.scratch.w[..active.len()].copy_from_slice(active);
+        self.reinit_outliers();
     }
 }
