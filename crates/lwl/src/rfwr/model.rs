@@ -36,7 +36,7 @@ pub struct RfwrStats {
 /// let mut model = RfwrParams::new(1, 1).init_d(4.0).build().unwrap();
 /// let mut y_pred = [0.0];
 /// for i in 0..2000 {
-///     let x = -1.0 + 2.0 * ((i * 37) % 1000) as f64 / 1000.0;
+///     let x = -1.0 + 2.0 * ((i * 7919) % 1000) as f64 / 1000.0;
 ///     model.update(&[x], &[x * x], &mut y_pred).unwrap();
 /// }
 /// let mut y = [0.0];
@@ -72,6 +72,7 @@ struct Scratch {
     px: Vec<f64>,
     u: Vec<f64>,
     w: Vec<f64>,
+    m_old: Vec<f64>,
     grad: GradScratch,
 }
 
@@ -96,6 +97,7 @@ impl Scratch {
             px: vec![0.0; n + 1],
             u: vec![0.0; n + 1],
             w: Vec::new(),
+            m_old: vec![0.0; len],
             grad: GradScratch::new(n, len),
         }
     }
@@ -220,6 +222,7 @@ impl Rfwr {
             s.yn[j] = self.norm.output(j, y[j]);
         }
         let q_limit = p.kernel.q_limit(p.cutoff);
+        let min_log_det = self.default_metric.log_det() - p.max_growth.ln();
         s.pred.fill(0.0);
         s.pred_all.fill(0.0);
         let trust = 2.0 * (n + 1) as f64;
@@ -250,7 +253,7 @@ impl Rfwr {
             if trusted {
                 sum_t += w;
             }
-            if !update_field(field, p, self.min_samples, q, w, s) {
+            if !update_field(field, p, self.min_samples, min_log_det, q, w, s) {
                 self.stats.skipped += 1;
             }
         }
@@ -329,8 +332,9 @@ impl Rfwr {
     /// learning in one region destroy fields in another.
     fn reinit_outliers(&mut self) {
         let penalty = self.params.penalty;
+        let mature = self.min_samples;
         let (mut count, mut sum, mut sum2) = (0usize, 0.0, 0.0);
-        for f in &self.fields {
+        for f in self.fields.iter().filter(|f| f.w_sum >= mature) {
             if let Some(v) = f.wmse(penalty) {
                 count += 1;
                 sum += v;
@@ -349,7 +353,8 @@ impl Rfwr {
         let limit = mean + self.params.outlier_phi * sd;
         for k in 0..self.fields.len() {
             let active = self.scratch.w.get(k).is_some_and(|w| *w > 0.0);
-            if active && self.fields[k].wmse(penalty).is_some_and(|v| v > limit) {
+            let f = &self.fields[k];
+            if active && f.w_sum >= mature && f.wmse(penalty).is_some_and(|v| v > limit) {
                 self.reinit_field(k);
             }
         }
@@ -619,6 +624,7 @@ fn update_field(
     field: &mut Field,
     p: &RfwrParams,
     min_samples: f64,
+    min_log_det: f64,
     q: f64,
     w: f64,
     s: &mut Scratch,
@@ -632,19 +638,28 @@ fn update_field(
     for (pending, r) in field.ridge_pending.iter_mut().zip(&field.ridge) {
         *pending += (1.0 - lambda) * r * r;
     }
-    field.update_w_e(w, lambda, &s.e_cv);
+    // The traces start once the local model has seen `min_samples` effective samples (the
+    // errors of a younger model would bias E/W upwards and push the field to grow), and
+    // the metric moves once the traces themselves hold `min_samples` of weight.
     if !field.traces_on && field.n_data >= min_samples {
         field.traces_on = true;
     }
     if field.traces_on {
-        if p.update_d {
+        field.update_w_e(w, lambda, &s.e_cv);
+        if p.update_d && field.w_sum >= min_samples {
             let keep = 1.0 - info.h;
             for (r, e) in s.resid.iter_mut().zip(&s.e_cv) {
                 *r = keep * e;
             }
             let sample = Sample { dx: &s.dx, q, w, u: &s.u, resid: &s.resid, info };
             metric_gradient(field, p.kernel, p.penalty, &sample, p.meta, &mut s.grad);
+            s.m_old.copy_from_slice(field.metric.m());
             step_metric(field, &s.grad, p.meta.then_some(p.meta_rate));
+            if field.metric.log_det() < min_log_det {
+                // Growth guard: the step would make det D smaller than det D_def / max_growth.
+                field.metric.m_mut().copy_from_slice(&s.m_old);
+                field.metric.refresh_d();
+            }
         }
         field.update_h_r(w, lambda, &s.xt, &s.e_cv, info);
         if p.update_ridge {
@@ -672,7 +687,7 @@ fn update_field(
             }
         }
     }
-    field.lambda = p.tau_lambda * lambda + p.final_lambda * (1.0 - p.tau_lambda);
+    field.lambda = p.tau_lambda * field.lambda + p.final_lambda * (1.0 - p.tau_lambda);
     true
 }
 

@@ -21,13 +21,14 @@ use serde::{Deserialize, Serialize};
 /// | `w_prune` | 0.9 | prune when two activations exceed this |
 /// | `init_lambda`, `final_lambda`, `tau_lambda` | 0.995, 0.99999, 0.9999 | forgetting schedule `λ ← τλ + λ_f(1-τ)` |
 /// | `diag_only` | false | learn only the diagonal of `M` |
-/// | `meta`, `meta_rate` | false, 0.05 | IDBD second-order learning rates (§3.2) and its `θ` |
+/// | `meta`, `meta_rate` | false, 1000 | IDBD second-order learning rates (§3.2) and its `θ` |
 /// | `init_ridge` | 0.001 | ridge `r_i` of the inputs: one value or `n` values (`P_ii = 1/r_i²`) |
 /// | `bias_ridge` | 0.001 | ridge of the constant term |
 /// | `ridge_rate` | 1e-3 | `α_r` of eq. 18 |
 /// | `update_d`, `update_ridge` | true, false | which gradients run |
 /// | `outlier_phi` | 2.576 | `φ` of the wMSE outlier test |
-/// | `min_samples` | 0 | effective samples before metric learning and the `H, R` traces start (0: `5(n+1)`) |
+/// | `min_samples` | 0 | effective samples before the traces start, and trace weight `W` before `M` moves (0: `n+1`) |
+/// | `max_growth` | 10 | growth guard: a step of `M` that would make `det D < det D_def / max_growth` is undone |
 /// | `kernel` | gaussian | `gaussian` or `bisquare` |
 /// | `cutoff` | 0.001 | activations at or below this neither learn nor predict |
 /// | `norm_in`, `norm_out` | 1 | input / output divisors (one value or one per dimension) |
@@ -79,8 +80,10 @@ pub struct RfwrParams {
     pub update_ridge: bool,
     /// Outlier threshold `φ`.
     pub outlier_phi: f64,
-    /// Effective samples before traces start (0: `5(n+1)`).
+    /// Effective samples before traces start (0: `n+1`).
     pub min_samples: f64,
+    /// Largest allowed `det(D_def)/det(D)` (growth guard; infinity disables it).
+    pub max_growth: f64,
     /// Kernel.
     pub kernel: Kernel,
     /// Activation cutoff.
@@ -112,6 +115,7 @@ const KEYS: &[&str] = &[
     "update_ridge",
     "outlier_phi",
     "min_samples",
+    "max_growth",
     "kernel",
     "cutoff",
     "norm_in",
@@ -141,7 +145,7 @@ impl RfwrParams {
             tau_lambda: 0.9999,
             diag_only: false,
             meta: false,
-            meta_rate: 0.05,
+            meta_rate: 1000.0,
             init_ridge: vec![0.001],
             bias_ridge: 0.001,
             ridge_rate: 1e-3,
@@ -149,6 +153,7 @@ impl RfwrParams {
             update_ridge: false,
             outlier_phi: 2.576,
             min_samples: 0.0,
+            max_growth: 10.0,
             kernel: Kernel::Gaussian,
             cutoff: 0.001,
             norm_in: vec![1.0],
@@ -218,8 +223,10 @@ impl RfwrParams {
         update_ridge: bool,
         /// Outlier threshold `φ`.
         outlier_phi: f64,
-        /// Effective samples before traces start (0: `5(n+1)`).
+        /// Effective samples before traces start (0: `n+1`).
         min_samples: f64,
+        /// Largest allowed `det(D_def)/det(D)`.
+        max_growth: f64,
         /// Kernel.
         kernel: Kernel,
         /// Activation cutoff.
@@ -271,6 +278,9 @@ impl RfwrParams {
         non_negative("ridge_rate", self.ridge_rate)?;
         positive("outlier_phi", self.outlier_phi)?;
         non_negative("min_samples", self.min_samples)?;
+        if self.max_growth.is_nan() || self.max_growth < 1.0 {
+            return Err(Error::invalid_param("max_growth", self.max_growth, "must be >= 1"));
+        }
         if !(self.cutoff.is_finite() && (0.0..1.0).contains(&self.cutoff)) {
             return Err(Error::invalid_param("cutoff", self.cutoff, "must lie in [0, 1)"));
         }
@@ -354,7 +364,7 @@ impl RfwrParams {
 
     /// Effective samples before traces and metric learning start.
     pub(crate) fn min_samples_value(&self) -> f64 {
-        if self.min_samples > 0.0 { self.min_samples } else { 5.0 * (self.n_in + 1) as f64 }
+        if self.min_samples > 0.0 { self.min_samples } else { (self.n_in + 1) as f64 }
     }
 }
 
@@ -380,6 +390,7 @@ impl ParamText for RfwrParams {
             "update_ridge" => self.update_ridge = bool_value(key, value)?,
             "outlier_phi" => self.outlier_phi = f64_value(key, value)?,
             "min_samples" => self.min_samples = f64_value(key, value)?,
+            "max_growth" => self.max_growth = f64_value(key, value)?,
             "kernel" => {
                 self.kernel = Kernel::parse(value).ok_or_else(|| {
                     Error::invalid_param(key, value, "expected gaussian or bisquare")

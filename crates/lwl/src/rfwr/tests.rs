@@ -815,3 +815,21 @@ proptest! {
         prop_assert!((closed - refits).abs() < 1e-9 * (1.0 + refits));
     }
 }
+
+#[test]
+fn growth_guard_bounds_the_field_size() {
+    let mut bench = crate::datasets::CrossBenchmark::new(crate::datasets::CrossDim::D2, 2);
+    let train = bench.training(300);
+    let floor = Metric::scaled_identity(2, 25.0, false).unwrap().log_det() - 2f64.ln();
+    let mut model = RfwrParams::new(2, 1).max_growth(2.0).build().unwrap();
+    let mut yp = [0.0];
+    for _ in 0..10 {
+        for i in 0..train.len() {
+            model.update(train.xi(i), train.yi(i), &mut yp).unwrap();
+            for f in model.fields() {
+                assert!(f.metric.log_det() >= floor - 1e-9);
+            }
+        }
+    }
+    assert!(RfwrParams::new(2, 1).max_growth(0.5).build().is_err());
+}
