@@ -5,6 +5,7 @@
 use crate::experiment::{ExperimentArgs, Output, mean_sd};
 use anyhow::Result;
 use lwl::datasets::{self, CrossBenchmark, CrossDim, Dataset};
+use lwl::learner::ParamText;
 use lwl::rfwr::{Rfwr, RfwrParams};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
@@ -13,9 +14,22 @@ use rand_pcg::Pcg64;
 use serde_json::json;
 use std::fmt::Write;
 
-/// §4.1's settings: `M_def = 5I` (`D = 25I`), `w_gen = 0.1`, `w_prune = 0.9`.
-fn paper_params(n_in: usize, penalty: f64, seed: u64) -> RfwrParams {
-    RfwrParams::new(n_in, 1).init_d(25.0).penalty(penalty).w_gen(0.1).w_prune(0.9).seed(seed)
+/// §4.1's settings: `M_def = 5I` (`D = 25I`), `w_gen = 0.1`, `w_prune = 0.9`, then the
+/// user's `--set` overrides.
+fn paper_params(
+    args: &ExperimentArgs,
+    n_in: usize,
+    penalty: f64,
+    seed: u64,
+    extra: impl FnOnce(RfwrParams) -> RfwrParams,
+) -> Result<RfwrParams> {
+    let base =
+        RfwrParams::new(n_in, 1).init_d(25.0).penalty(penalty).w_gen(0.1).w_prune(0.9).seed(seed);
+    let mut params = extra(base);
+    for (k, v) in &args.sets {
+        params.set_text(k, v)?;
+    }
+    Ok(params)
 }
 
 fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
@@ -66,7 +80,7 @@ pub fn cross(args: &ExperimentArgs) -> Result<Output> {
         let mut bench = CrossBenchmark::new(CrossDim::D2, seed);
         let train = bench.training(500);
         let test = bench.test();
-        let mut model = paper_params(2, penalty, seed).build()?;
+        let mut model = paper_params(args, 2, penalty, seed, |p| p)?.build()?;
         let (mut curve, mut fields) = (Vec::new(), Vec::new());
         train_epochs(&mut model, &train, epochs, seed, |m| {
             curve.push(nmse(m, &test)?);
@@ -201,7 +215,8 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
             let row = inputs.row(x1, x2, 0.0, &mut rng);
             train.push(&row, &[datasets::cross(x1, x2) + noise.sample(&mut rng)]);
         }
-        let params = paper_params(5, 1e-7, seed).init_ridge(0.25).update_ridge(true);
+        let params =
+            paper_params(args, 5, 1e-7, seed, |p| p.init_ridge(0.25).update_ridge(true))?;
         let mut model = params.build()?;
         train_epochs(&mut model, &train, epochs, seed, |_| Ok(()))?;
         // Test1: the grid with the irrelevant inputs at their typical values, predicting
@@ -329,7 +344,7 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
         let seed = args.seed + t as u64;
         let mut rng = Pcg64::seed_from_u64(seed ^ 0x5A1F_0000);
         let noise = Normal::new(0.0, 0.1).expect("valid");
-        let mut model = paper_params(2, 1e-7, seed).build()?;
+        let mut model = paper_params(args, 2, 1e-7, seed, |p| p)?.build()?;
         let (mut curve, mut count) = (Vec::new(), Vec::new());
         let mut y_pred = [0.0];
         for (phase, &(lo, hi)) in REGIONS.iter().enumerate() {

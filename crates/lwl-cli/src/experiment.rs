@@ -22,6 +22,9 @@ pub struct ExperimentArgs {
     /// Training points per phase of rfwr-shift (default 50,000).
     #[arg(long)]
     pub points: Option<usize>,
+    /// Override an RFWR parameter of the experiment, e.g. --set outlier_phi=3.291.
+    #[arg(long = "set", value_parser = crate::algos::parse_set)]
+    pub sets: Vec<(String, String)>,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
