@@ -215,8 +215,7 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
             let row = inputs.row(x1, x2, 0.0, &mut rng);
             train.push(&row, &[datasets::cross(x1, x2) + noise.sample(&mut rng)]);
         }
-        let params =
-            paper_params(args, 5, 1e-7, seed, |p| p.init_ridge(0.25).update_ridge(true))?;
+        let params = paper_params(args, 5, 1e-7, seed, |p| p.init_ridge(0.25).update_ridge(true))?;
         let mut model = params.build()?;
         train_epochs(&mut model, &train, epochs, seed, |_| Ok(()))?;
         // Test1: the grid with the irrelevant inputs at their typical values, predicting
