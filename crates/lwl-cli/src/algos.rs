@@ -5,7 +5,7 @@ use lwl::Learner;
 use lwl::learner::ParamText;
 
 /// Names accepted by `--algo`.
-pub const ALGOS: &[&str] = &["lwpr"];
+pub const ALGOS: &[&str] = &["lwpr", "rfwr"];
 
 /// Everything needed to build a learner.
 pub struct Spec<'a> {
@@ -15,6 +15,8 @@ pub struct Spec<'a> {
     pub sets: &'a [(String, String)],
     /// `norm_in` and `norm_out` from the training data, when `--normalize` is given.
     pub normalization: Option<(Vec<f64>, Vec<f64>)>,
+    /// Seed of learners that draw random numbers (RFWR's re-initialisation).
+    pub seed: u64,
 }
 
 fn join(v: &[f64]) -> String {
@@ -40,6 +42,11 @@ pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
             let mut p = lwl::LwprParams::new(spec.n_in, spec.n_out);
             apply(&mut p, spec)?;
             Ok(Box::new(p.build()?))
+        }
+        "rfwr" => {
+            let mut params = lwl::RfwrParams::new(spec.n_in, spec.n_out).seed(spec.seed);
+            apply(&mut params, spec)?;
+            Ok(Box::new(params.build()?))
         }
         other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
     }

@@ -14,6 +14,7 @@ pub mod lwpr;
 pub mod metric;
 pub mod metrics;
 pub mod norm;
+pub mod rfwr;
 pub mod table;
 
 pub use error::{Error, Result};
@@ -22,6 +23,7 @@ pub use learner::Learner;
 pub use lwpr::{Lwpr, LwprParams};
 pub use metric::Metric;
 pub use norm::Normalization;
+pub use rfwr::{Rfwr, RfwrParams};
 pub use table::Table;
 
 /// The README's Rust examples, compiled and run as doc tests.
