@@ -3,12 +3,12 @@
 use anyhow::{Result, bail};
 
 /// Names accepted by `lwl experiment`.
-pub const EXPERIMENTS: &[&str] = &["rfwr-cross", "rfwr-irrelevant", "rfwr-shift"];
+pub const EXPERIMENTS: &[&str] = &["lwpr-cross", "rfwr-cross", "rfwr-irrelevant", "rfwr-shift"];
 
 /// Arguments of `lwl experiment`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// Experiment: rfwr-cross, rfwr-irrelevant, rfwr-shift.
+    /// Experiment: lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift.
     pub name: String,
     /// Base seed; trial `t` uses `seed + t`.
     #[arg(long, default_value_t = 1)]
@@ -19,10 +19,11 @@ pub struct ExperimentArgs {
     /// Training epochs, where the experiment has epochs (default: the experiment's own).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Training points per phase of rfwr-shift (default 50,000).
+    /// Training points per phase of rfwr-shift (default 50,000), or of the lwpr-cross
+    /// streams (default 100,000).
     #[arg(long)]
     pub points: Option<usize>,
-    /// Override an RFWR parameter of the experiment, e.g. --set outlier_phi=3.291.
+    /// Override a learner parameter of the experiment, e.g. --set outlier_phi=3.291.
     #[arg(long = "set", value_parser = crate::algos::parse_set)]
     pub sets: Vec<(String, String)>,
     /// Print exactly one JSON object on stdout.
@@ -39,6 +40,7 @@ pub struct Output {
 /// `lwl experiment`.
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let out = match args.name.as_str() {
+        "lwpr-cross" => crate::exp_lwpr::cross(args)?,
         "rfwr-cross" => crate::exp_rfwr::cross(args)?,
         "rfwr-irrelevant" => crate::exp_rfwr::irrelevant(args)?,
         "rfwr-shift" => crate::exp_rfwr::shift(args)?,

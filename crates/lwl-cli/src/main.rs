@@ -3,6 +3,7 @@
 mod algos;
 mod demo;
 mod eval;
+mod exp_lwpr;
 mod exp_rfwr;
 mod experiment;
 
