@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Reproduces the LWPR figures reported on issue 2 (accuracy, fields, speed). Long: run on
+# a quiet machine. Usage: scripts/lwpr-figures.sh [section...]  (sections: cross, arm, latency)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release -q -p lwl-cli
+LWL=./target/release/lwl
+D=../shared/data
+summary() { python3 -c "
+import json,sys
+r=json.load(sys.stdin)
+print(' '.join(sys.argv[1:]), '| nMSE', round(r['nmse_mean'],4), [round(v,3) for v in r['nmse']] if len(r['nmse'])>1 else '', '| fields', r['n_rfs'], '| proj', round(r['mean_projections'],2), '| us/update', round(r['update_us'],2), '| us/predict', round(r['predict_us'],2))
+" "$@"; }
+REF2="--set init_d=50 --set init_alpha=250 --set w_gen=0.2"
+OURS2="--set init_d=50 --set init_alpha=250 --set w_gen=0.3 --set init_lambda=0.99 --set kernel=bisquare"
+REF10="--set init_d=0.25 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set meta_rate=250 --set w_prune=0.7"
+OURS10="--set init_d=50 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7"
+OURS20="--set init_d=20 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7 --set penalty=1e-7"
+ARM="--train $D/arm7_train.csv --test $D/arm7_test.csv --targets tau1,tau2,tau3,tau4,tau5,tau6,tau7 --normalize"
+ARMSET="--set init_d=0.5 --set init_alpha=1000"
+sections=${*:-cross arm latency}
+for section in $sections; do
+  case $section in
+    cross)
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 --json | summary "cross2d 500x20 ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $OURS2 --json | summary "cross2d 500x20 ours seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 --json | summary "cross2d stream ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
+      ;;
+    arm)
+      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 $ARMSET --json | summary "arm7 21-D shuffle 5 epochs"
+      $LWL eval --algo lwpr $ARM --epochs 5 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 5 epochs"
+      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 $ARMSET --json | summary "arm7 50-D shuffle 5 epochs"
+      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=1 --json | summary "arm7 21-D shuffle 5 epochs, reference's best settings"
+      ;;
+    latency)
+      $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed 1 $OURS20 --latency 10000 --json | python3 -c "import json,sys; r=json.load(sys.stdin); print('cross20d latency (µs):', json.dumps(r['latency']))"
+      $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed 1 $REF10 --latency 10000 --json | python3 -c "import json,sys; r=json.load(sys.stdin); print('cross20d ref settings latency (µs):', json.dumps(r['latency']))"
+      ;;
+  esac
+done
