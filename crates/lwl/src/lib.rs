@@ -8,9 +8,12 @@
 
 pub mod datasets;
 pub mod error;
+pub mod index;
 pub mod kernel;
 pub mod learner;
+pub(crate) mod linalg;
 // pub mod lwpr;
+pub mod memory;
 pub mod metric;
 pub mod metrics;
 pub mod norm;
