@@ -5,7 +5,7 @@ use lwl::Learner;
 use lwl::learner::ParamText;
 
 /// Names accepted by `--algo`.
-pub const ALGOS: &[&str] = &["lwpr"];
+pub const ALGOS: &[&str] = &["lwpr", "lwr"];
 
 /// Everything needed to build a learner.
 pub struct Spec<'a> {
@@ -38,6 +38,11 @@ fn apply(params: &mut dyn ParamText, spec: &Spec<'_>) -> Result<()> {
 pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
     match spec.algo {
         // LWPR_ARM
+        "lwr" => {
+            let mut p = lwl::LwrParams::new(spec.n_in, spec.n_out).seed(spec.seed);
+            apply(&mut p, spec)?;
+            Ok(Box::new(p.build()?))
+        }
         other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
     }
 }

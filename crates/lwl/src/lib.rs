@@ -6,12 +6,16 @@
 //!
 #![warn(missing_docs)]
 
+pub mod bandwidth;
 pub mod datasets;
 pub mod error;
 pub mod index;
 pub mod kernel;
 pub mod learner;
 pub(crate) mod linalg;
+pub mod local_model;
+pub mod local_params;
+pub mod lwr;
 // pub mod lwpr;
 pub mod memory;
 pub mod metric;
@@ -22,6 +26,7 @@ pub mod table;
 pub use error::{Error, Result};
 pub use kernel::Kernel;
 pub use learner::Learner;
+pub use lwr::{Lwr, LwrParams};
 // pub use lwpr::{Lwpr, LwprParams};
 pub use metric::Metric;
 pub use norm::Normalization;

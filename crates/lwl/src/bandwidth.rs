@@ -1,0 +1,164 @@
+//! Leave-one-out selection of the metric scale `h` of `D = h·diag(1/σ²)` (overview paper,
+//! eq. 3).
+//!
+//! For every candidate `h` (largest first, i.e. narrowest kernels first) and every
+//! sample `i` of the leave-one-out set, the learner predicts `y_i` at `x_i` from all other
+//! samples ([`LocalFit::loo`]: LWR uses the exact closed form, LWPLS refits); the
+//! candidate with the smallest leave-one-out error wins. The error is the normalised
+//! `Σ_i (y_i − ŷ_{−i})² / Σ_i (y_i − ȳ)²`, averaged over outputs, so vector outputs of
+//! different scales count alike. Samples are processed in parallel (rayon).
+//!
+//! Two economies, both documented parameters: with more than `loo_points` samples, the
+//! residuals are taken at a seeded random subset (still predicting from every other
+//! sample); and the scan over the grid stops after [`PATIENCE`] consecutive candidates
+//! worse than the best so far, since wider kernels only cost more once the error rises.
+
+use crate::error::{Error, Result};
+use crate::local_model::{FitInfo, LocalFit, LocalModel};
+use crate::memory::Neighbour;
+use rand::SeedableRng;
+use rand::seq::index::sample;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+
+/// Consecutive worse candidates after which the grid scan stops.
+pub const PATIENCE: usize = 3;
+
+/// The outcome of a leave-one-out search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandwidthSearch {
+    /// The candidates, in the order given.
+    pub grid: Vec<f64>,
+    /// Leave-one-out nMSE per candidate (`None`: not evaluated, past the early stop).
+    pub loo_nmse: Vec<Option<f64>>,
+    /// The selected `h`.
+    pub best_h: f64,
+    /// Its leave-one-out nMSE.
+    pub best_loo_nmse: f64,
+    /// Mean sum of weights (effective points) of the leave-one-out fits at `best_h`.
+    pub mean_sum_w: f64,
+    /// Mean number of neighbours above the cutoff at `best_h`.
+    pub mean_neighbours: f64,
+    /// Mean projections per fit at `best_h` (LWPLS; 0 for LWR).
+    pub mean_projections: f64,
+    /// Number of samples whose leave-one-out residual was computed.
+    pub points: usize,
+}
+
+/// Per-candidate totals.
+struct Totals {
+    sse: Vec<f64>,
+    sum_w: f64,
+    neighbours: f64,
+    projections: f64,
+}
+
+/// The samples at which leave-one-out residuals are taken.
+pub fn loo_subset(n: usize, max_points: usize, seed: u64) -> Vec<usize> {
+    if max_points == 0 || n <= max_points {
+        return (0..n).collect();
+    }
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0x100_0000);
+    let mut v = sample(&mut rng, n, max_points).into_vec();
+    v.sort_unstable();
+    v
+}
+
+/// Leave-one-out prediction of every sample in `points` at metric scale `h`, row-major
+/// (`points.len() × n_out`, normalised units), with the fit statistics.
+pub fn loo_predictions<F: LocalFit>(
+    model: &LocalModel,
+    fit: &F,
+    points: &[usize],
+    h: f64,
+) -> Vec<(Vec<f64>, FitInfo)> {
+    let cols = model.columns();
+    let (inputs, outputs) = (cols.inputs(), cols.outputs());
+    let scale: Vec<f64> = inputs.iter().map(|&c| model.column_scale(c)).collect();
+    points
+        .par_iter()
+        .map_init(Vec::<Neighbour>::new, |nb, &i| {
+            let row = model.memory().row(i);
+            let query: Vec<f64> = inputs.iter().map(|&c| row[c]).collect();
+            model.neighbours(inputs, &scale, &query, h, nb);
+            let ctx = model.context(inputs, outputs, &scale, h);
+            let mut out = vec![0.0; outputs.len()];
+            let info = fit.loo(&ctx, nb, i, &query, &mut out);
+            (out, info)
+        })
+        .collect()
+}
+
+/// Runs the search on `model`'s stored samples.
+pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearch> {
+    let mem = model.memory();
+    if mem.len() < 2 {
+        return Err(Error::Empty("leave-one-out needs at least two stored samples".into()));
+    }
+    let p = model.params();
+    let points = loo_subset(mem.len(), p.loo_points, p.seed);
+    let outputs = model.columns().outputs();
+    let ss: Vec<f64> = outputs
+        .iter()
+        .map(|&c| {
+            let m = points.iter().map(|&i| mem.row(i)[c]).sum::<f64>() / points.len() as f64;
+            points.iter().map(|&i| (mem.row(i)[c] - m).powi(2)).sum::<f64>()
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..p.h_grid.len()).collect();
+    order.sort_by(|&a, &b| p.h_grid[a].total_cmp(&p.h_grid[b]));
+    let mut loo_nmse = vec![None; p.h_grid.len()];
+    let mut best: Option<(usize, f64, Totals)> = None;
+    let mut worse = 0;
+    for &g in &order {
+        let h = p.h_grid[g];
+        let preds = loo_predictions(model, fit, &points, h);
+        let mut t = Totals {
+            sse: vec![0.0; outputs.len()],
+            sum_w: 0.0,
+            neighbours: 0.0,
+            projections: 0.0,
+        };
+        for (&i, (pred, info)) in points.iter().zip(&preds) {
+            for (j, &c) in outputs.iter().enumerate() {
+                t.sse[j] += (mem.row(i)[c] - pred[j]).powi(2);
+            }
+            t.sum_w += info.sum_w;
+            t.neighbours += info.neighbours as f64;
+            t.projections += info.projections;
+        }
+        let e = t
+            .sse
+            .iter()
+            .zip(&ss)
+            .map(|(s, v)| if *v > 0.0 { s / v } else { s / points.len() as f64 })
+            .sum::<f64>()
+            / outputs.len() as f64;
+        loo_nmse[g] = Some(e);
+        match &best {
+            _ if !e.is_finite() => worse += 1,
+            Some((_, be, _)) if e >= *be => {
+                worse += 1;
+            }
+            _ => {
+                worse = 0;
+                best = Some((g, e, t));
+            }
+        }
+        if worse >= PATIENCE {
+            break;
+        }
+    }
+    let (g, e, t) = best.ok_or_else(|| Error::Numerical("no finite leave-one-out error".into()))?;
+    let n = points.len() as f64;
+    Ok(BandwidthSearch {
+        grid: p.h_grid.clone(),
+        loo_nmse,
+        best_h: p.h_grid[g],
+        best_loo_nmse: e,
+        mean_sum_w: t.sum_w / n,
+        mean_neighbours: t.neighbours / n,
+        mean_projections: t.projections / n,
+        points: points.len(),
+    })
+}
