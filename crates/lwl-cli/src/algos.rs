@@ -5,7 +5,7 @@ use lwl::Learner;
 use lwl::learner::ParamText;
 
 /// Names accepted by `--algo`.
-pub const ALGOS: &[&str] = &["lwpr", "lwr"];
+pub const ALGOS: &[&str] = &["lwpr", "lwr", "lwpls"];
 
 /// Everything needed to build a learner.
 pub struct Spec<'a> {
@@ -40,6 +40,11 @@ pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
         // LWPR_ARM
         "lwr" => {
             let mut p = lwl::LwrParams::new(spec.n_in, spec.n_out).seed(spec.seed);
+            apply(&mut p, spec)?;
+            Ok(Box::new(p.build()?))
+        }
+        "lwpls" => {
+            let mut p = lwl::LwplsParams::new(spec.n_in, spec.n_out).seed(spec.seed);
             apply(&mut p, spec)?;
             Ok(Box::new(p.build()?))
         }
