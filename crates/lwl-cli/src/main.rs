@@ -3,6 +3,8 @@
 mod algos;
 mod demo;
 mod eval;
+mod exp_projection;
+mod experiment;
 
 use clap::{Parser, Subcommand};
 
@@ -20,6 +22,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Train LWPR on cross2d and print its learning curve.
     Demo(demo::DemoArgs),
+    /// Reproduce an experiment of the papers (projection-mc).
+    Experiment(experiment::ExperimentArgs),
 }
 
 fn main() {
@@ -27,6 +31,7 @@ fn main() {
     let result = match cli.command {
         Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
