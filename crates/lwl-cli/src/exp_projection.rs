@@ -108,7 +108,9 @@ fn nmse_per_k(method: Method, train: &Problem, test: &Problem) -> Result<Vec<f64
     Ok((1..=K_MAX)
         .map(|k| {
             let mse = (0..test.y.len())
-                .map(|i| (m.predict_k(&test.x[i * test.n..(i + 1) * test.n], k) - test.y[i]).powi(2))
+                .map(|i| {
+                    (m.predict_k(&test.x[i * test.n..(i + 1) * test.n], k) - test.y[i]).powi(2)
+                })
                 .sum::<f64>()
                 / test.y.len() as f64;
             mse / var

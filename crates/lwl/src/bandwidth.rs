@@ -8,13 +8,18 @@
 //! `Σ_i (y_i − ŷ_{−i})² / Σ_i (y_i − ȳ)²`, averaged over outputs, so vector outputs of
 //! different scales count alike. Samples are processed in parallel (rayon).
 //!
+//! Data recorded along a trajectory have near-copies of every sample at the neighbouring
+//! storage positions, and plain leave-one-out then favours kernels so narrow that they
+//! only interpolate between those copies. `loo_block = b` leaves out the samples stored at
+//! positions `i−b ..= i+b` together with `i` (leave-a-block-out, by explicit refits).
+//!
 //! Two economies, both documented parameters: with more than `loo_points` samples, the
 //! residuals are taken at a seeded random subset (still predicting from every other
 //! sample); and the scan over the grid stops after [`PATIENCE`] consecutive candidates
 //! worse than the best so far, since wider kernels only cost more once the error rises.
 
 use crate::error::{Error, Result};
-use crate::local_model::{FitInfo, LocalFit, LocalModel};
+use crate::local_model::{FitInfo, LocalFit, LocalModel, block_out};
 use crate::memory::Neighbour;
 use rand::SeedableRng;
 use rand::seq::index::sample;
@@ -83,7 +88,12 @@ pub fn loo_predictions<F: LocalFit>(
             model.neighbours(inputs, &scale, &query, h, nb);
             let ctx = model.context(inputs, outputs, &scale, h);
             let mut out = vec![0.0; outputs.len()];
-            let info = fit.loo(&ctx, nb, i, &query, &mut out);
+            let block = model.params().loo_block;
+            let info = if block == 0 {
+                fit.loo(&ctx, nb, i, &query, &mut out)
+            } else {
+                block_out(fit, &ctx, nb, i, block, &query, &mut out)
+            };
             (out, info)
         })
         .collect()
@@ -113,12 +123,8 @@ pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearc
     for &g in &order {
         let h = p.h_grid[g];
         let preds = loo_predictions(model, fit, &points, h);
-        let mut t = Totals {
-            sse: vec![0.0; outputs.len()],
-            sum_w: 0.0,
-            neighbours: 0.0,
-            projections: 0.0,
-        };
+        let mut t =
+            Totals { sse: vec![0.0; outputs.len()], sum_w: 0.0, neighbours: 0.0, projections: 0.0 };
         for (&i, (pred, info)) in points.iter().zip(&preds) {
             for (j, &c) in outputs.iter().enumerate() {
                 t.sse[j] += (mem.row(i)[c] - pred[j]).powi(2);

@@ -38,8 +38,20 @@ macro_rules! trees {
     };
 }
 
-trees!(K1 = 1, K2 = 2, K3 = 3, K4 = 4, K5 = 5, K6 = 6, K7 = 7, K8 = 8, K12 = 12, K16 = 16,
-    K24 = 24, K32 = 32);
+trees!(
+    K1 = 1,
+    K2 = 2,
+    K3 = 3,
+    K4 = 4,
+    K5 = 5,
+    K6 = 6,
+    K7 = 7,
+    K8 = 8,
+    K12 = 12,
+    K16 = 16,
+    K24 = 24,
+    K32 = 32
+);
 
 fn build_k<const K: usize>(points: &[f64], dim: usize) -> Option<ImmutableKdTree<f64, K>> {
     let pts: Vec<[f64; K]> = points
@@ -61,10 +73,7 @@ fn visit_k<const K: usize>(
 ) {
     let mut q = [0.0; K];
     q[..query.len()].copy_from_slice(query);
-    tree.query(&q)
-        .within::<SquaredEuclidean<f64>>(radius)
-        .unsorted()
-        .visit(|r| f(r.item as usize));
+    tree.query(&q).within::<SquaredEuclidean<f64>>(radius).unsorted().visit(|r| f(r.item as usize));
 }
 
 /// A spatial index of the rows `0..n_indexed()` of a memory for one choice of input

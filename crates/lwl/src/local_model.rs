@@ -92,12 +92,32 @@ pub fn explicit_loo<F: LocalFit + ?Sized>(
     query: &[f64],
     out: &mut [f64],
 ) -> FitInfo {
-    let rest: Vec<Neighbour> = nb.iter().copied().filter(|n| n.index != i).collect();
+    block_out(fit, ctx, nb, i, 0, query, out)
+}
+
+/// Refit at stored sample `i` without the samples stored at positions `i−block ..= i+block`
+/// (leave-a-block-out; `block = 0` is leave-one-out). Without neighbours left, the
+/// prediction is the mean of the outputs outside the block.
+pub fn block_out<F: LocalFit + ?Sized>(
+    fit: &F,
+    ctx: &FitContext<'_>,
+    nb: &[Neighbour],
+    i: usize,
+    block: usize,
+    query: &[f64],
+    out: &mut [f64],
+) -> FitInfo {
+    let (lo, hi) = (i.saturating_sub(block), i.saturating_add(block));
+    let rest: Vec<Neighbour> =
+        nb.iter().copied().filter(|n| n.index < lo || n.index > hi).collect();
     if rest.is_empty() {
-        let n = ctx.memory.len() as f64;
-        let row = ctx.memory.row(i);
+        let mem = ctx.memory;
+        let hi = hi.min(mem.len() - 1);
+        let n_out = (mem.len() - (hi - lo + 1)) as f64;
         for (o, &c) in out.iter_mut().zip(ctx.outputs) {
-            *o = if n > 1.0 { (n * ctx.memory.column_mean(c) - row[c]) / (n - 1.0) } else { 0.0 };
+            let inside: f64 = (lo..=hi).map(|k| mem.row(k)[c]).sum();
+            let total = mem.len() as f64 * mem.column_mean(c);
+            *o = if n_out > 0.0 { (total - inside) / n_out } else { 0.0 };
         }
         return FitInfo { fallback: true, ..FitInfo::default() };
     }

@@ -54,6 +54,7 @@ pub fn default_h_grid() -> Vec<f64> {
 /// | `h_grid` | `2^(k/2)`, k = −4..24 | candidate `h` of the leave-one-out search |
 /// | `loo` | true | select `h` by leave-one-out in `finish_training` |
 /// | `loo_points` | 2000 | leave-one-out residuals at a seeded subset this large (0: all) |
+/// | `loo_block` | 0 | also leave out the samples stored within ± this many positions (time series) |
 /// | `index` | `auto` | `auto`, `tree` or `brute` |
 /// | `seed` | 0 | seed of the leave-one-out subset |
 /// | `norm_in`, `norm_out` | 1 | divisors of inputs and outputs (comma lists) |
@@ -86,6 +87,10 @@ pub struct LocalParams {
     pub loo: bool,
     /// Size of the leave-one-out subset (0: every stored sample).
     pub loo_points: usize,
+    /// Half-width of the block of storage positions left out with each sample (0: plain
+    /// leave-one-out). Samples recorded in temporal order have near-copies next to them,
+    /// which makes plain leave-one-out choose far too narrow kernels.
+    pub loo_block: usize,
     /// Neighbour search.
     pub index: IndexMode,
     /// Seed of the leave-one-out subset.
@@ -104,6 +109,7 @@ const KEYS: &[&str] = &[
     "h_grid",
     "loo",
     "loo_points",
+    "loo_block",
     "index",
     "seed",
     "norm_in",
@@ -123,6 +129,7 @@ impl LocalParams {
             h_grid: default_h_grid(),
             loo: true,
             loo_points: 2000,
+            loo_block: 0,
             index: IndexMode::Auto,
             seed: 0,
             norm_in: vec![1.0; n_in],
@@ -163,6 +170,11 @@ impl LocalParams {
     /// Sets the leave-one-out subset size (0: all samples).
     pub fn loo_points(mut self, n: usize) -> Self {
         self.loo_points = n;
+        self
+    }
+    /// Sets the half-width of the left-out block (0: leave one out).
+    pub fn loo_block(mut self, n: usize) -> Self {
+        self.loo_block = n;
         self
     }
     /// Sets the neighbour search.
@@ -241,6 +253,7 @@ impl LocalParams {
             "h_grid" => self.h_grid = parse::f64_list(key, value)?,
             "loo" => self.loo = parse::bool_value(key, value)?,
             "loo_points" => self.loo_points = parse::usize_value(key, value)?,
+            "loo_block" => self.loo_block = parse::usize_value(key, value)?,
             "index" => {
                 self.index = IndexMode::parse(value).ok_or_else(|| {
                     Error::invalid_param(key, value, "expected auto, tree or brute")

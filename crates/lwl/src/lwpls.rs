@@ -54,7 +54,7 @@ impl LwplsParams {
     }
 
     forward_builders!(h: f64, kernel: crate::Kernel, cutoff: f64, h_grid: Vec<f64>,
-        loo: bool, loo_points: usize, index: crate::local_params::IndexMode, seed: u64,
+        loo: bool, loo_points: usize, loo_block: usize, index: crate::local_params::IndexMode, seed: u64,
         norm_in: Vec<f64>, norm_out: Vec<f64>);
 
     /// Sets `phi`.
@@ -96,7 +96,12 @@ impl LwplsParams {
 fn all_keys() -> &'static [&'static str] {
     static KEYS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
     KEYS.get_or_init(|| {
-        LocalParams::keys().iter().copied().filter(|k| *k != "ridge").chain(EXTRA_KEYS.iter().copied()).collect()
+        LocalParams::keys()
+            .iter()
+            .copied()
+            .filter(|k| *k != "ridge")
+            .chain(EXTRA_KEYS.iter().copied())
+            .collect()
     })
 }
 

@@ -76,7 +76,11 @@ impl Columns {
         let all: Vec<usize> = inputs.iter().chain(&outputs).copied().collect();
         let text = || format!("inputs {inputs:?}, outputs {outputs:?}");
         if inputs.is_empty() || outputs.is_empty() {
-            return Err(Error::invalid_param("columns", text(), "need at least one input and output"));
+            return Err(Error::invalid_param(
+                "columns",
+                text(),
+                "need at least one input and output",
+            ));
         }
         if let Some(c) = all.iter().find(|&&c| c >= n_cols) {
             return Err(Error::invalid_param(

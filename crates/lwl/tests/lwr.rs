@@ -64,7 +64,8 @@ fn dense_eq2(
     }
     let w = p + m;
     for c in 0..p {
-        let piv = (c..p).max_by(|&i, &j| a[i * w + c].abs().total_cmp(&a[j * w + c].abs())).unwrap();
+        let piv =
+            (c..p).max_by(|&i, &j| a[i * w + c].abs().total_cmp(&a[j * w + c].abs())).unwrap();
         for k in 0..w {
             a.swap(c * w + k, piv * w + k);
         }
@@ -79,7 +80,8 @@ fn dense_eq2(
     }
     let sol = |u: usize, k: usize| a[u * w + p + k] / a[u * w + u];
     let intercept = (0..m).map(|k| sol(dim, k)).collect();
-    let slopes = (0..m).flat_map(|k| (0..dim).map(move |j| (k, j))).map(|(k, j)| sol(j, k)).collect();
+    let slopes =
+        (0..m).flat_map(|k| (0..dim).map(move |j| (k, j))).map(|(k, j)| sol(j, k)).collect();
     (intercept, slopes)
 }
 
@@ -95,7 +97,8 @@ fn lwr_equals_dense_weighted_least_squares_of_eq2() {
     for (dim, ridge) in [(1, 0.0), (3, 0.0), (3, 0.5), (6, 1e-3)] {
         let (xs, ys) = random_data(300, dim, 11 + dim as u64);
         let h = 3.0;
-        let m = trained(&xs, &ys, dim, LwrParams::new(dim, 2).h(h).loo(false).cutoff(0.0).ridge(ridge));
+        let m =
+            trained(&xs, &ys, dim, LwrParams::new(dim, 2).h(h).loo(false).cutoff(0.0).ridge(ridge));
         let mut rng = Pcg64::seed_from_u64(5);
         for _ in 0..20 {
             let q: Vec<f64> = (0..dim).map(|_| rng.random_range(-1.1..1.1)).collect();
@@ -177,7 +180,8 @@ fn kd_tree_and_brute_force_predict_identically_in_1_to_8_dimensions() {
     for dim in 1..=8 {
         let (xs, ys) = random_data(2000, dim, 100 + dim as u64);
         let h = 4.0 * dim as f64;
-        let m = trained(&xs, &ys, dim, LwrParams::new(dim, 2).h(h).loo(false).index(IndexMode::Tree));
+        let m =
+            trained(&xs, &ys, dim, LwrParams::new(dim, 2).h(h).loo(false).index(IndexMode::Tree));
         assert!(m.model().has_index(), "dim {dim}");
         let mut rng = Pcg64::seed_from_u64(dim as u64);
         for _ in 0..50 {
@@ -314,4 +318,50 @@ fn models_are_send_and_sync() {
     assert_send_sync::<Lwr>();
     assert_send_sync::<lwl::memory::Memory>();
     assert_send_sync::<lwl::index::SpatialIndex>();
+}
+
+#[test]
+fn leave_a_block_out_equals_a_dense_solve_without_the_block() {
+    let dim = 2;
+    let (xs, ys) = random_data(80, dim, 12);
+    let h = 10.0;
+    let m = trained(&xs, &ys, dim, LwrParams::new(dim, 2).h(h).loo(false).cutoff(0.0));
+    let sd: Vec<f64> = (0..dim).map(|j| two_pass_std(&xs, dim, j)).collect();
+    let model = m.model();
+    let cols = model.columns();
+    let scale: Vec<f64> = cols.inputs().iter().map(|&c| model.column_scale(c)).collect();
+    let ctx = model.context(cols.inputs(), cols.outputs(), &scale, h);
+    for (i, block) in [(0, 3), (40, 2), (79, 5)] {
+        let keep: Vec<usize> = (0..80).filter(|&k| k + block < i || k > i + block).collect();
+        let rx: Vec<f64> = keep.iter().flat_map(|&k| xs[k * dim..(k + 1) * dim].to_vec()).collect();
+        let ry: Vec<f64> = keep.iter().flat_map(|&k| ys[k * 2..(k + 1) * 2].to_vec()).collect();
+        let q = &xs[i * dim..(i + 1) * dim];
+        let (b0, _) = dense_eq2(&rx, &ry, dim, 2, q, h, 1.0, &sd);
+        let mut nb = Vec::new();
+        model.neighbours(cols.inputs(), &scale, q, h, &mut nb);
+        let mut a = vec![0.0; 2];
+        lwl::local_model::block_out(&LwrFit, &ctx, &nb, i, block, q, &mut a);
+        for k in 0..2 {
+            assert!((a[k] - b0[k]).abs() < 1e-9 * (1.0 + b0[k].abs()), "{a:?} vs {b0:?}");
+        }
+    }
+}
+
+#[test]
+fn leave_a_block_out_sees_through_duplicated_neighbours() {
+    // Each sample is stored twice in a row, as a densely sampled trajectory would be:
+    // plain leave-one-out is fooled by the copy and picks the narrowest kernel.
+    let (xs, ys) = random_data(300, 1, 13);
+    let (mut dx, mut dy) = (Vec::new(), Vec::new());
+    for i in 0..300 {
+        for _ in 0..2 {
+            dx.push(xs[i]);
+            dy.extend_from_slice(&ys[2 * i..2 * i + 2]);
+        }
+    }
+    let grid = vec![1.0, 10.0, 100.0, 1e4, 1e6];
+    let plain = trained(&dx, &dy, 1, LwrParams::new(1, 2).h_grid(grid.clone()));
+    let block = trained(&dx, &dy, 1, LwrParams::new(1, 2).h_grid(grid).loo_block(1));
+    assert_eq!(plain.model().h(), 1e6);
+    assert!(block.model().h() <= 100.0, "{}", block.model().h());
 }

@@ -28,7 +28,8 @@ fn ols(x: &[f64], n: usize, y: &[f64]) -> Vec<f64> {
     }
     let w = p + 1;
     for c in 0..p {
-        let piv = (c..p).max_by(|&i, &j| a[i * w + c].abs().total_cmp(&a[j * w + c].abs())).unwrap();
+        let piv =
+            (c..p).max_by(|&i, &j| a[i * w + c].abs().total_cmp(&a[j * w + c].abs())).unwrap();
         for k in 0..w {
             a.swap(c * w + k, piv * w + k);
         }
@@ -52,7 +53,11 @@ fn correlated_data(rows: usize, n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
     for _ in 0..rows {
         let z: Vec<f64> = (0..n).map(|_| gaussian(&mut rng)).collect();
         let xr: Vec<f64> = (0..n).map(|i| (0..n).map(|j| mix[i * n + j] * z[j]).sum()).collect();
-        y.push(xr.iter().enumerate().map(|(j, v)| (j as f64 - 1.5) * v).sum::<f64>() + 0.3 * gaussian(&mut rng) + 2.0);
+        y.push(
+            xr.iter().enumerate().map(|(j, v)| (j as f64 - 1.5) * v).sum::<f64>()
+                + 0.3 * gaussian(&mut rng)
+                + 2.0,
+        );
         x.extend(xr);
     }
     (x, y)
@@ -96,7 +101,13 @@ fn weighted_full_rank_pls_equals_weighted_least_squares() {
     assert!((m.predict(&q) - want).abs() < 1e-9);
 }
 
-fn spherical_linear(rows: usize, n: usize, grad: &[f64], noise: f64, seed: u64) -> (Vec<f64>, Vec<f64>) {
+fn spherical_linear(
+    rows: usize,
+    n: usize,
+    grad: &[f64],
+    noise: f64,
+    seed: u64,
+) -> (Vec<f64>, Vec<f64>) {
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut x = Vec::new();
     let mut y = Vec::new();
@@ -181,10 +192,22 @@ fn ratio_stop_rule_follows_eq5() {
 #[test]
 fn projection_bad_input_is_a_typed_error() {
     let x = [1.0, 2.0, 3.0, 4.0];
-    assert!(matches!(fit(Method::Pls, &x, 2, &[1.0], None, Stop::Fixed(1), 4.0), Err(Error::DimensionMismatch { .. })));
-    assert!(matches!(fit(Method::Pls, &x, 2, &[1.0, f64::NAN], None, Stop::Fixed(1), 4.0), Err(Error::NonFinite { .. })));
-    assert!(matches!(fit(Method::Pls, &x, 2, &[1.0, 2.0], Some(&[1.0, -1.0]), Stop::Fixed(1), 4.0), Err(Error::InvalidParam { .. })));
-    assert!(matches!(fit(Method::Pls, &x, 2, &[1.0, 2.0], None, Stop::Ratio { phi: 0.0, max: 2 }, 4.0), Err(Error::InvalidParam { .. })));
+    assert!(matches!(
+        fit(Method::Pls, &x, 2, &[1.0], None, Stop::Fixed(1), 4.0),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        fit(Method::Pls, &x, 2, &[1.0, f64::NAN], None, Stop::Fixed(1), 4.0),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        fit(Method::Pls, &x, 2, &[1.0, 2.0], Some(&[1.0, -1.0]), Stop::Fixed(1), 4.0),
+        Err(Error::InvalidParam { .. })
+    ));
+    assert!(matches!(
+        fit(Method::Pls, &x, 2, &[1.0, 2.0], None, Stop::Ratio { phi: 0.0, max: 2 }, 4.0),
+        Err(Error::InvalidParam { .. })
+    ));
 }
 
 fn cross_like(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
