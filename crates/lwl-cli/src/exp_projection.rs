@@ -125,7 +125,7 @@ pub fn compute(seed: u64, runs: usize) -> Result<Report> {
         [(0.99, false), (0.99, true), (0.9, false), (0.9, true)].into_iter().enumerate()
     {
         // results[method][k] over runs
-        let mut all = vec![vec![Vec::with_capacity(runs); K_MAX]; Method::ALL.len()];
+        let mut all = vec![vec![Vec::<f64>::new(); K_MAX]; Method::ALL.len()];
         for run in 0..runs {
             let mut rng = Pcg64::seed_from_u64(seed ^ ((ci as u64) << 40) ^ (run as u64 + 1));
             let (train, test) = problem(r2, irrelevant, &mut rng);

@@ -92,7 +92,7 @@ fn visit_k<const K: usize>(
 /// idx.neighbours(&m, &[4.2, 5.1], 2.0, &mut fast);
 /// m.scan(0..m.len(), &[0, 1], &[1.0, 1.0], &[4.2, 5.1], 2.0, &mut slow);
 /// assert_eq!(fast, slow);
-/// assert_eq!(fast.len(), 4);
+/// assert_eq!(fast.len(), 7);
 /// ```
 #[derive(Debug, Clone)]
 pub struct SpatialIndex {

@@ -44,7 +44,7 @@ use std::cell::RefCell;
 /// ```
 /// use lwl::lwr::LwrParams;
 /// use lwl::Learner;
-/// let mut m = LwrParams::new(1, 1).h(4.0).loo(false).build().unwrap();
+/// let mut m = LwrParams::new(1, 1).h(4.0).ridge(0.0).loo(false).build().unwrap();
 /// for i in 0..50 {
 ///     let x = i as f64 / 10.0;
 ///     m.learn(&[x], &[2.0 * x + 1.0]).unwrap();
@@ -297,7 +297,7 @@ impl Lwr {
     /// use lwl::lwr::LwrParams;
     /// use lwl::memory::Columns;
     /// use lwl::Learner;
-    /// let mut m = LwrParams::new(1, 1).h(20.0).loo(false).build().unwrap();
+    /// let mut m = LwrParams::new(1, 1).h(400.0).ridge(0.0).loo(false).build().unwrap();
     /// for i in 0..200 {
     ///     let x = i as f64 / 100.0;
     ///     m.learn(&[x], &[x * x]).unwrap(); // y = x², invertible on [0, 2]

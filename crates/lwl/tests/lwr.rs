@@ -272,7 +272,10 @@ fn bad_input_is_a_typed_error_and_changes_nothing() {
     assert!(matches!(m.learn(&[f64::NAN, 0.0], &[1.0]), Err(Error::NonFinite { .. })));
     assert!(matches!(m.learn(&[0.0, 0.0], &[f64::INFINITY]), Err(Error::NonFinite { .. })));
     assert!(matches!(m.learn(&[0.0], &[1.0]), Err(Error::DimensionMismatch { .. })));
-    assert!(matches!(m.add_batch(&[0.0, 0.0, 1.0, f64::NAN], &[1.0, 2.0]), Err(_)));
+    assert!(matches!(
+        m.add_batch(&[0.0, 0.0, 1.0, f64::NAN], &[1.0, 2.0]),
+        Err(Error::NonFinite { .. })
+    ));
     assert!(matches!(m.predict(&[f64::NEG_INFINITY, 0.0], &mut y), Err(Error::NonFinite { .. })));
     assert!(matches!(m.predict(&[0.0, 0.0], &mut [0.0; 2]), Err(Error::DimensionMismatch { .. })));
     assert!(matches!(m.set_h(0.0), Err(Error::InvalidParam { .. })));
