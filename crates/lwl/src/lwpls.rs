@@ -18,10 +18,12 @@ use crate::local_model::{FitContext, FitInfo, LocalFit, LocalModel};
 use crate::local_params::LocalParams;
 use crate::lwr::forward_builders;
 use crate::memory::{Columns, Neighbour};
-use crate::projection::{Method, Stop, fit};
+use crate::projection::{Method, Stop, fit_ridge};
 
-/// Parameters of [`Lwpls`]: the shared [`LocalParams`] (except `ridge`) plus `phi`
-/// (default 0.5) and `n_projections` (default 0: use the stop rule).
+/// Parameters of [`Lwpls`]: the shared [`LocalParams`] plus `phi` (default 0.5) and
+/// `n_projections` (default 0: use the stop rule). `ridge` shrinks each projection's
+/// regression, `β = sᵀW res / (sᵀW s + ridge/h)`: LWR's virtual-weight ridge along the
+/// projection direction.
 ///
 /// ```
 /// use lwl::lwpls::LwplsParams;
@@ -53,7 +55,7 @@ impl LwplsParams {
         LwplsParams { local: LocalParams::new(n_in, n_out), phi: 0.5, n_projections: 0 }
     }
 
-    forward_builders!(h: f64, kernel: crate::Kernel, cutoff: f64, h_grid: Vec<f64>,
+    forward_builders!(h: f64, kernel: crate::Kernel, cutoff: f64, ridge: f64, h_grid: Vec<f64>,
         loo: bool, loo_points: usize, loo_block: usize, index: crate::local_params::IndexMode, seed: u64,
         norm_in: Vec<f64>, norm_out: Vec<f64>);
 
@@ -96,12 +98,7 @@ impl LwplsParams {
 fn all_keys() -> &'static [&'static str] {
     static KEYS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
     KEYS.get_or_init(|| {
-        LocalParams::keys()
-            .iter()
-            .copied()
-            .filter(|k| *k != "ridge")
-            .chain(EXTRA_KEYS.iter().copied())
-            .collect()
+        LocalParams::keys().iter().copied().chain(EXTRA_KEYS.iter().copied()).collect()
     })
 }
 
@@ -110,7 +107,6 @@ impl ParamText for LwplsParams {
         match key {
             "phi" => self.phi = parse::f64_value(key, value)?,
             "n_projections" => self.n_projections = parse::usize_value(key, value)?,
-            "ridge" => return Err(parse::unknown(key, all_keys())),
             _ => {
                 return self.local.set_text(key, value).map_err(|e| match e {
                     Error::UnknownParam { name, .. } => {
@@ -169,7 +165,10 @@ impl LocalFit for LwplsFit {
             for (y, nbr) in ys.iter_mut().zip(nb) {
                 *y = ctx.memory.row(nbr.index)[col];
             }
-            match fit(Method::Pls, &xs, n, &ys, Some(&w), stop, 0.0) {
+            // LWR's ridge (a virtual weight on slopes in kernel widths) along each unit
+            // direction in σ units: penalty ridge·β²/h.
+            let ridge = ctx.params.ridge / ctx.h;
+            match fit_ridge(Method::Pls, &xs, n, &ys, Some(&w), stop, 0.0, ridge) {
                 Ok(m) => {
                     out[r] = m.predict(&zq);
                     r_total += m.n_projections() as f64;

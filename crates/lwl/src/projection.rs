@@ -101,6 +101,21 @@ pub fn fit(
     stop: Stop,
     power: f64,
 ) -> Result<ProjectionModel> {
+    fit_ridge(method, x, n, y, weights, stop, power, 0.0)
+}
+
+/// [`fit`] with each univariate regression shrunk by a ridge: `β = sᵀW res / (sᵀW s + ridge)`
+/// (directions are unit vectors, so `ridge` penalises the slope `β` along each one).
+pub fn fit_ridge(
+    method: Method,
+    x: &[f64],
+    n: usize,
+    y: &[f64],
+    weights: Option<&[f64]>,
+    stop: Stop,
+    power: f64,
+    ridge: f64,
+) -> Result<ProjectionModel> {
     let rows = y.len();
     if rows == 0 || n == 0 {
         return Err(Error::Empty("projection regression needs samples and inputs".into()));
@@ -114,6 +129,9 @@ pub fn fit(
         if let Some(v) = w.iter().find(|v| **v < 0.0) {
             return Err(Error::invalid_param("weights", v, "must be >= 0"));
         }
+    }
+    if !(ridge.is_finite() && ridge >= 0.0) {
+        return Err(Error::invalid_param("ridge", ridge, "must be finite and >= 0"));
     }
     if !(power.is_finite() && power >= 0.0) {
         return Err(Error::invalid_param("power", power, "must be finite and >= 0"));
@@ -172,7 +190,7 @@ pub fn fit(
         if !(sws > 1e-14 * total_var) {
             break;
         }
-        let beta = (0..rows).map(|k| w(k) * s[k] * res[k]).sum::<f64>() / sws;
+        let beta = (0..rows).map(|k| w(k) * s[k] * res[k]).sum::<f64>() / (sws + ridge);
         let sse_new: f64 = (0..rows).map(|k| w(k) * (res[k] - s[k] * beta).powi(2)).sum();
         let sse_old = *model.sse.last().unwrap_or(&0.0);
         if let Some(phi) = phi

@@ -227,7 +227,8 @@ fn cross_like(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
 #[test]
 fn lwpls_with_all_projections_equals_lwr_without_ridge() {
     let (x, y) = cross_like(400, 7);
-    let mut pls = LwplsParams::new(3, 2).h(6.0).loo(false).n_projections(3).build().unwrap();
+    let mut pls =
+        LwplsParams::new(3, 2).h(6.0).loo(false).ridge(0.0).n_projections(3).build().unwrap();
     let mut lwr = LwrParams::new(3, 2).h(6.0).loo(false).ridge(0.0).build().unwrap();
     pls.add_batch(&x, &y).unwrap();
     lwr.add_batch(&x, &y).unwrap();
@@ -286,9 +287,26 @@ fn lwpls_bad_input_changes_nothing() {
     assert!(LwplsParams::new(2, 1).n_projections(3).build().is_err());
     let mut p = LwplsParams::new(2, 1);
     assert!(matches!(
-        lwl::learner::ParamText::set_text(&mut p, "ridge", "1"),
+        lwl::learner::ParamText::set_text(&mut p, "init_d", "1"),
         Err(Error::UnknownParam { .. })
     ));
     fn assert_send_sync<T: Send + Sync>() {}
     assert_send_sync::<lwl::Lwpls>();
+}
+
+#[test]
+fn projection_ridge_shrinks_each_univariate_regression() {
+    // One input: s = ±(x − x̄), so β = Σ s·res / (Σ s² + ridge) in closed form.
+    let x = [0.0, 1.0, 2.0, 4.0];
+    let y = [1.0, 2.0, 2.5, 5.0];
+    let (xm, ym) = (7.0 / 4.0, 10.5 / 4.0);
+    let sxy: f64 = x.iter().zip(&y).map(|(a, b)| (a - xm) * (b - ym)).sum();
+    let sxx: f64 = x.iter().map(|a| (a - xm).powi(2)).sum();
+    for ridge in [0.0, 0.5, 10.0] {
+        let m =
+            lwl::projection::fit_ridge(Method::Pls, &x, 1, &y, None, Stop::Fixed(1), 4.0, ridge)
+                .unwrap();
+        let slope = sxy / (sxx + ridge);
+        assert!((m.predict(&[3.0]) - (ym + slope * (3.0 - xm))).abs() < 1e-12);
+    }
 }
