@@ -234,6 +234,25 @@ impl Memory {
         radius0: f64,
         out: &mut Vec<Neighbour>,
     ) {
+        let c = self.n_cols();
+        let start = range.start;
+        let rows = &self.rows[range.start * c..range.end * c];
+        let n = inputs.len();
+        // The forward columns 0..n are contiguous: a gather-free loop the compiler can
+        // unroll. Same arithmetic in the same order as `base_distance`.
+        if inputs.iter().enumerate().all(|(j, &col)| col == j) {
+            for (k, row) in rows.chunks_exact(c).enumerate() {
+                let mut q0 = 0.0;
+                for ((&x, &s), &q) in row[..n].iter().zip(scale).zip(query) {
+                    let d = (x - q) * s;
+                    q0 += d * d;
+                }
+                if q0 < radius0 {
+                    out.push(Neighbour { index: start + k, q0 });
+                }
+            }
+            return;
+        }
         for i in range {
             let q0 = self.base_distance(i, inputs, scale, query);
             if q0 < radius0 {
