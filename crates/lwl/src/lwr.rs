@@ -136,13 +136,14 @@ impl LwrFit {
         WORK.with(|w| {
             let mut work = w.borrow_mut();
             work.clear();
-            work.resize(n + m + 2 * n * n + n * m + n + n, 0.0);
+            work.resize(n + m + 2 * n * n + n * m + n + n + m, 0.0);
             let (xbar, rest) = work.split_at_mut(n);
             let (ybar, rest) = rest.split_at_mut(m);
             let (c, rest) = rest.split_at_mut(n * n);
             let (backup, rest) = rest.split_at_mut(n * n);
             let (g, rest) = rest.split_at_mut(n * m);
-            let (v, dx) = rest.split_at_mut(n);
+            let (v, rest) = rest.split_at_mut(n);
+            let (dx, dy) = rest.split_at_mut(n);
             let mut sum_w = 0.0;
             for nbr in nb {
                 let w = ctx.weight(nbr);
@@ -171,13 +172,16 @@ impl LwrFit {
                 for (d, (&col, &xb)) in dx.iter_mut().zip(ctx.inputs.iter().zip(xbar.iter())) {
                     *d = row[col] - xb;
                 }
+                for (d, (&col, &yb)) in dy.iter_mut().zip(ctx.outputs.iter().zip(ybar.iter())) {
+                    *d = row[col] - yb;
+                }
                 for j in 0..n {
                     let wd = w * dx[j];
-                    for k in 0..=j {
-                        c[j * n + k] += wd * dx[k];
+                    for (ck, &dk) in c[j * n..=j * n + j].iter_mut().zip(&dx[..=j]) {
+                        *ck += wd * dk;
                     }
-                    for (r, (&col, &yb)) in ctx.outputs.iter().zip(ybar.iter()).enumerate() {
-                        g[j * m + r] += wd * (row[col] - yb);
+                    for (gr, &dr) in g[j * m..(j + 1) * m].iter_mut().zip(dy.iter()) {
+                        *gr += wd * dr;
                     }
                 }
             }
