@@ -368,3 +368,33 @@ fn leave_a_block_out_sees_through_duplicated_neighbours() {
     assert_eq!(plain.model().h(), 1e6);
     assert!(block.model().h() <= 100.0, "{}", block.model().h());
 }
+
+#[test]
+fn one_memory_answers_forward_and_inverse_queries() {
+    // Rows [x1, x2, y] with y = x1 + 2·x2 (+ a little curvature): the inverse model
+    // (x1, y) → x2 is read from the same store.
+    let mut m = LwrParams::new(2, 1).h(30.0).ridge(0.0).loo(false).build().unwrap();
+    let mut rng = Pcg64::seed_from_u64(21);
+    for _ in 0..3000 {
+        let (a, b): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        m.learn(&[a, b], &[a + 2.0 * b + 0.1 * a * a]).unwrap();
+    }
+    m.finish_training().unwrap();
+    let inverse = lwl::memory::Columns::new(vec![0, 2], vec![1], 3).unwrap();
+    for (a, b) in [(0.2, -0.3), (-0.5, 0.4), (0.0, 0.0)] {
+        let y = a + 2.0 * b + 0.1 * a * a;
+        let mut x2 = [0.0];
+        let info = m.predict_columns(&inverse, &[a, y], &mut x2).unwrap();
+        assert!(info.neighbours > 10);
+        assert!((x2[0] - b).abs() < 2e-3, "{} vs {b}", x2[0]);
+        let mut fwd = [0.0];
+        m.predict(&[a, b], &mut fwd).unwrap();
+        assert!((fwd[0] - y).abs() < 2e-3);
+    }
+    let mut out = [0.0];
+    assert!(matches!(
+        m.predict_columns(&inverse, &[0.0, f64::NAN], &mut out),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(lwl::memory::Columns::new(vec![0, 3], vec![1], 3).is_err());
+}
