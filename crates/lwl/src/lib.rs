@@ -4,6 +4,11 @@
 //! Vijayakumar: incremental LWPR (locally weighted projection regression) and the shared
 //! pieces the other learners of the family build on.
 //!
+//! Memory-based learners keep every sample and fit at each query: [`Lwr`] (locally
+//! weighted regression, eq. 2) and [`Lwpls`] (locally weighted PLS, eq. 4), over a
+//! [`memory::Memory`] with an exact k-d tree ([`index`]) and leave-one-out bandwidth
+//! selection ([`bandwidth`]); batch PLS / PCR / CPR live in [`projection`].
+//!
 #![warn(missing_docs)]
 
 pub mod bandwidth;
