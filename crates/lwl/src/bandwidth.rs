@@ -48,6 +48,9 @@ pub struct BandwidthSearch {
     pub mean_projections: f64,
     /// Number of samples whose leave-one-out residual was computed.
     pub points: usize,
+    /// With `loo_descent`: the factors `f_j` by which the descent scaled each input's
+    /// `√D_jj` (`D_jj ← f_j²·D_jj`) and the leave-one-out nMSE it reached.
+    pub descent: Option<(Vec<f64>, f64)>,
 }
 
 /// Per-candidate totals.
@@ -99,6 +102,79 @@ pub fn loo_predictions<F: LocalFit>(
         .collect()
 }
 
+/// Leave-one-out nMSE (mean over outputs) and totals at `h` over `points`.
+fn loo_error<F: LocalFit>(model: &LocalModel, fit: &F, points: &[usize], h: f64) -> (f64, Totals) {
+    let mem = model.memory();
+    let outputs = model.columns().outputs();
+    let preds = loo_predictions(model, fit, points, h);
+    let mut t =
+        Totals { sse: vec![0.0; outputs.len()], sum_w: 0.0, neighbours: 0.0, projections: 0.0 };
+    for (&i, (pred, info)) in points.iter().zip(&preds) {
+        for (j, &c) in outputs.iter().enumerate() {
+            t.sse[j] += (mem.row(i)[c] - pred[j]).powi(2);
+        }
+        t.sum_w += info.sum_w;
+        t.neighbours += info.neighbours as f64;
+        t.projections += info.projections;
+    }
+    let e = outputs
+        .iter()
+        .zip(&t.sse)
+        .map(|(&c, s)| {
+            let m = points.iter().map(|&i| mem.row(i)[c]).sum::<f64>() / points.len() as f64;
+            let v = points.iter().map(|&i| (mem.row(i)[c] - m).powi(2)).sum::<f64>();
+            if v > 0.0 { s / v } else { s / points.len() as f64 }
+        })
+        .sum::<f64>()
+        / outputs.len() as f64;
+    (e, t)
+}
+
+/// Gradient descent on all diagonal coefficients of `D` (the remark after eq. 3), from
+/// the model's current metric and `h`: on `θ_j = log f_j` with `D_jj ← f_j²·D_jj`, the
+/// gradient of the leave-one-out nMSE by central differences (step 0.05 in `θ`), then a
+/// normalised step of length `α` (0.5 at first, ×1.5 after a success, ÷2 after a failure,
+/// which is not taken). Returns the factors `f` and the error reached.
+pub fn descend<F: LocalFit>(model: &LocalModel, fit: &F, steps: usize) -> Result<(Vec<f64>, f64)> {
+    let p = model.params();
+    let points = loo_subset(model.memory().len(), p.loo_points, p.seed);
+    let n = p.n_in;
+    let h = model.h();
+    let eval = |theta: &[f64]| -> Result<f64> {
+        let mut m = model.clone();
+        let f: Vec<f64> = theta.iter().map(|t| t.exp()).collect();
+        m.scale_inputs(&f)?;
+        Ok(loo_error(&m, fit, &points, h).0)
+    };
+    let mut theta = vec![0.0; n];
+    let mut err = eval(&theta)?;
+    let mut alpha = 0.5;
+    let delta = 0.05;
+    for _ in 0..steps {
+        let mut g = vec![0.0; n];
+        for j in 0..n {
+            let (mut tp, mut tm) = (theta.clone(), theta.clone());
+            tp[j] += delta;
+            tm[j] -= delta;
+            g[j] = (eval(&tp)? - eval(&tm)?) / (2.0 * delta);
+        }
+        let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm > 0.0) {
+            break;
+        }
+        let cand: Vec<f64> = theta.iter().zip(&g).map(|(t, gj)| t - alpha * gj / norm).collect();
+        let e = eval(&cand)?;
+        if e < err {
+            theta = cand;
+            err = e;
+            alpha *= 1.5;
+        } else {
+            alpha *= 0.5;
+        }
+    }
+    Ok((theta.iter().map(|t| t.exp()).collect(), err))
+}
+
 /// Runs the search on `model`'s stored samples.
 pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearch> {
     let mem = model.memory();
@@ -107,14 +183,6 @@ pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearc
     }
     let p = model.params();
     let points = loo_subset(mem.len(), p.loo_points, p.seed);
-    let outputs = model.columns().outputs();
-    let ss: Vec<f64> = outputs
-        .iter()
-        .map(|&c| {
-            let m = points.iter().map(|&i| mem.row(i)[c]).sum::<f64>() / points.len() as f64;
-            points.iter().map(|&i| (mem.row(i)[c] - m).powi(2)).sum::<f64>()
-        })
-        .collect();
     let mut order: Vec<usize> = (0..p.h_grid.len()).collect();
     order.sort_by(|&a, &b| p.h_grid[a].total_cmp(&p.h_grid[b]));
     let mut loo_nmse = vec![None; p.h_grid.len()];
@@ -122,24 +190,7 @@ pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearc
     let mut worse = 0;
     for &g in &order {
         let h = p.h_grid[g];
-        let preds = loo_predictions(model, fit, &points, h);
-        let mut t =
-            Totals { sse: vec![0.0; outputs.len()], sum_w: 0.0, neighbours: 0.0, projections: 0.0 };
-        for (&i, (pred, info)) in points.iter().zip(&preds) {
-            for (j, &c) in outputs.iter().enumerate() {
-                t.sse[j] += (mem.row(i)[c] - pred[j]).powi(2);
-            }
-            t.sum_w += info.sum_w;
-            t.neighbours += info.neighbours as f64;
-            t.projections += info.projections;
-        }
-        let e = t
-            .sse
-            .iter()
-            .zip(&ss)
-            .map(|(s, v)| if *v > 0.0 { s / v } else { s / points.len() as f64 })
-            .sum::<f64>()
-            / outputs.len() as f64;
+        let (e, t) = loo_error(model, fit, &points, h);
         loo_nmse[g] = Some(e);
         match &best {
             _ if !e.is_finite() => worse += 1,
@@ -166,5 +217,6 @@ pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearc
         mean_neighbours: t.neighbours / n,
         mean_projections: t.projections / n,
         points: points.len(),
+        descent: None,
     })
 }

@@ -252,8 +252,13 @@ impl LocalModel {
         self.scale = Some(scale);
         self.rebuild_index();
         if self.params.loo {
-            let search = bandwidth::select(self, fit)?;
+            let mut search = bandwidth::select(self, fit)?;
             self.h = search.best_h;
+            if self.params.loo_descent > 0 {
+                let (factors, err) = bandwidth::descend(self, fit, self.params.loo_descent)?;
+                self.scale_inputs(&factors)?;
+                search.descent = Some((factors, err));
+            }
             self.search = Some(search);
         }
         Ok(())
@@ -268,6 +273,23 @@ impl LocalModel {
             }
             _ => None,
         };
+    }
+
+    /// Multiplies the frozen metric scales of the forward input columns by `factors`
+    /// (`D_jj` by `factors_j²`) and rebuilds the index. Needs `finish` first.
+    pub fn scale_inputs(&mut self, factors: &[f64]) -> Result<()> {
+        check_vector("factors", factors, self.params.n_in)?;
+        if let Some(f) = factors.iter().find(|f| !(**f > 0.0)) {
+            return Err(Error::invalid_param("factors", f, "must be > 0"));
+        }
+        let Some(scale) = &mut self.scale else {
+            return Err(Error::Empty("the metric is frozen by finish_training".into()));
+        };
+        for (&c, f) in self.columns.inputs().iter().zip(factors) {
+            scale[c] *= f;
+        }
+        self.rebuild_index();
+        Ok(())
     }
 
     /// `1/σ` of stored column `c` (frozen or live).
@@ -409,6 +431,12 @@ impl LocalModel {
             d.push(("mean_effective_points".into(), s.mean_sum_w));
             d.push(("mean_neighbours".into(), s.mean_neighbours));
             d.push(("mean_projections".into(), s.mean_projections));
+            if let Some((factors, err)) = &s.descent {
+                d.push(("loo_nmse_after_descent".into(), *err));
+                for (j, f) in factors.iter().enumerate() {
+                    d.push((format!("metric_factor_{j}"), f * f));
+                }
+            }
             for (h, e) in s.grid.iter().zip(&s.loo_nmse) {
                 if let Some(e) = e {
                     d.push((format!("loo_nmse_at_h={h:.6}"), *e));

@@ -55,6 +55,7 @@ pub fn default_h_grid() -> Vec<f64> {
 /// | `loo` | true | select `h` by leave-one-out in `finish_training` |
 /// | `loo_points` | 2000 | leave-one-out residuals at a seeded subset this large (0: all) |
 /// | `loo_block` | 0 | also leave out the samples stored within ± this many positions (time series) |
+/// | `loo_descent` | 0 | steps of gradient descent on every diagonal coefficient of `D` after the `h` search |
 /// | `index` | `auto` | `auto`, `tree` or `brute` |
 /// | `seed` | 0 | seed of the leave-one-out subset |
 /// | `norm_in`, `norm_out` | 1 | divisors of inputs and outputs (comma lists) |
@@ -91,6 +92,9 @@ pub struct LocalParams {
     /// leave-one-out). Samples recorded in temporal order have near-copies next to them,
     /// which makes plain leave-one-out choose far too narrow kernels.
     pub loo_block: usize,
+    /// Steps of leave-one-out gradient descent on all diagonal coefficients of `D`
+    /// (0: only the `h` search).
+    pub loo_descent: usize,
     /// Neighbour search.
     pub index: IndexMode,
     /// Seed of the leave-one-out subset.
@@ -110,6 +114,7 @@ const KEYS: &[&str] = &[
     "loo",
     "loo_points",
     "loo_block",
+    "loo_descent",
     "index",
     "seed",
     "norm_in",
@@ -130,6 +135,7 @@ impl LocalParams {
             loo: true,
             loo_points: 2000,
             loo_block: 0,
+            loo_descent: 0,
             index: IndexMode::Auto,
             seed: 0,
             norm_in: vec![1.0; n_in],
@@ -175,6 +181,11 @@ impl LocalParams {
     /// Sets the half-width of the left-out block (0: leave one out).
     pub fn loo_block(mut self, n: usize) -> Self {
         self.loo_block = n;
+        self
+    }
+    /// Sets the number of descent steps on the diagonal of `D` (0: none).
+    pub fn loo_descent(mut self, n: usize) -> Self {
+        self.loo_descent = n;
         self
     }
     /// Sets the neighbour search.
@@ -254,6 +265,7 @@ impl LocalParams {
             "loo" => self.loo = parse::bool_value(key, value)?,
             "loo_points" => self.loo_points = parse::usize_value(key, value)?,
             "loo_block" => self.loo_block = parse::usize_value(key, value)?,
+            "loo_descent" => self.loo_descent = parse::usize_value(key, value)?,
             "index" => {
                 self.index = IndexMode::parse(value).ok_or_else(|| {
                     Error::invalid_param(key, value, "expected auto, tree or brute")

@@ -398,3 +398,23 @@ fn one_memory_answers_forward_and_inverse_queries() {
     ));
     assert!(lwl::memory::Columns::new(vec![0, 3], vec![1], 3).is_err());
 }
+
+#[test]
+fn descent_on_the_diagonal_metric_lowers_the_leave_one_out_error() {
+    // y depends on x1 sharply and on x2 barely: the descent must narrow the kernel along
+    // x1 relative to x2.
+    let mut rng = Pcg64::seed_from_u64(31);
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for _ in 0..400 {
+        let (a, b): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        xs.extend([a, b]);
+        ys.push((4.0 * a).sin() + 0.2 * b + 0.05 * rng.random_range(-1.0..1.0));
+    }
+    let m = trained(&xs, &ys, 2, LwrParams::new(2, 1).loo_descent(8));
+    let s = m.model().bandwidth_search().unwrap();
+    let (f, e) = s.descent.clone().unwrap();
+    assert!(e <= s.best_loo_nmse);
+    assert!(f[0] > f[1], "{f:?}");
+    let d: std::collections::HashMap<_, _> = m.diagnostics().into_iter().collect();
+    assert_eq!(d["loo_nmse_after_descent"], e);
+}
