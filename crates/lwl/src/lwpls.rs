@@ -28,7 +28,7 @@ use crate::projection::{Method, Stop, fit_ridge};
 /// ```
 /// use lwl::lwpls::LwplsParams;
 /// use lwl::Learner;
-/// let mut m = LwplsParams::new(2, 1).h(2.0).loo(false).build().unwrap();
+/// let mut m = LwplsParams::new(2, 1).h(2.0).ridge(0.0).loo(false).build().unwrap();
 /// for i in 0..100 {
 ///     let x = [(i % 10) as f64 / 10.0, (i / 10) as f64 / 10.0];
 ///     m.learn(&x, &[3.0 * x[0] - x[1]]).unwrap();
