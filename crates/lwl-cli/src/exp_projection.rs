@@ -197,3 +197,25 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn few_runs_show_figure_2s_ordering() {
+        let r = compute(3, 6).unwrap();
+        assert_eq!(r.conditions.len(), 4);
+        for c in &r.conditions {
+            let get = |name: &str| c.methods.iter().find(|m| m.method == name).unwrap();
+            let (pls, pcr) = (get("PLS"), get("PCR"));
+            // One projection: PCR far behind PLS.
+            assert!(pcr.nmse_mean[0] > 2.0 * pls.nmse_mean[0], "{c:?}");
+            // Five projections span the relevant subspace: PLS is near the optimum.
+            assert!(pls.nmse_mean[4] < c.optimum * 1.3 + 0.005, "{c:?}");
+            if c.irrelevant {
+                assert!(pcr.nmse_mean[4] > 3.0 * pls.nmse_mean[4], "{c:?}");
+            }
+        }
+    }
+}
