@@ -5,7 +5,7 @@ use lwl::Learner;
 use lwl::learner::ParamText;
 
 /// Names accepted by `--algo`.
-pub const ALGOS: &[&str] = &["lwpr", "rfwr"];
+pub const ALGOS: &[&str] = &["lwpr", "rfwr", "lwr", "lwpls"];
 
 /// Everything needed to build a learner.
 pub struct Spec<'a> {
@@ -47,6 +47,16 @@ pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
             let mut params = lwl::RfwrParams::new(spec.n_in, spec.n_out).seed(spec.seed);
             apply(&mut params, spec)?;
             Ok(Box::new(params.build()?))
+        }
+        "lwr" => {
+            let mut p = lwl::LwrParams::new(spec.n_in, spec.n_out).seed(spec.seed);
+            apply(&mut p, spec)?;
+            Ok(Box::new(p.build()?))
+        }
+        "lwpls" => {
+            let mut p = lwl::LwplsParams::new(spec.n_in, spec.n_out).seed(spec.seed);
+            apply(&mut p, spec)?;
+            Ok(Box::new(p.build()?))
         }
         other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
     }

@@ -3,12 +3,13 @@
 use anyhow::{Result, bail};
 
 /// Names accepted by `lwl experiment`.
-pub const EXPERIMENTS: &[&str] = &["lwpr-cross", "rfwr-cross", "rfwr-irrelevant", "rfwr-shift"];
+pub const EXPERIMENTS: &[&str] =
+    &["lwpr-cross", "rfwr-cross", "rfwr-irrelevant", "rfwr-shift", "projection-mc"];
 
 /// Arguments of `lwl experiment`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// Experiment: lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift.
+    /// Experiment: lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift, projection-mc.
     pub name: String,
     /// Base seed; trial `t` uses `seed + t`.
     #[arg(long, default_value_t = 1)]
@@ -29,6 +30,9 @@ pub struct ExperimentArgs {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Monte-Carlo repetitions per condition (projection-mc).
+    #[arg(long, default_value_t = 100)]
+    pub runs: usize,
 }
 
 /// What an experiment produces: its JSON object and its readable tables.
@@ -39,6 +43,9 @@ pub struct Output {
 
 /// `lwl experiment`.
 pub fn run(args: &ExperimentArgs) -> Result<()> {
+    if args.name == "projection-mc" {
+        return crate::exp_projection::run(args);
+    }
     let out = match args.name.as_str() {
         "lwpr-cross" => crate::exp_lwpr::cross(args)?,
         "rfwr-cross" => crate::exp_rfwr::cross(args)?,

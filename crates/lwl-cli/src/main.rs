@@ -4,6 +4,7 @@ mod algos;
 mod demo;
 mod eval;
 mod exp_lwpr;
+mod exp_projection;
 mod exp_rfwr;
 mod experiment;
 
@@ -23,7 +24,8 @@ enum Command {
     Eval(Box<eval::EvalArgs>),
     /// Train LWPR on cross2d and print its learning curve.
     Demo(demo::DemoArgs),
-    /// Reproduce a paper's experiment (rfwr-cross, rfwr-irrelevant, rfwr-shift).
+    /// Reproduce a paper's experiment (lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift,
+    /// projection-mc).
     Experiment(experiment::ExperimentArgs),
 }
 

@@ -4,23 +4,39 @@
 //! Vijayakumar: incremental LWPR (locally weighted projection regression) and the shared
 //! pieces the other learners of the family build on.
 //!
+//! Memory-based learners keep every sample and fit at each query: [`Lwr`] (locally
+//! weighted regression, eq. 2) and [`Lwpls`] (locally weighted PLS, eq. 4), over a
+//! [`memory::Memory`] with an exact k-d tree ([`index`]) and leave-one-out bandwidth
+//! selection ([`bandwidth`]); batch PLS / PCR / CPR live in [`projection`].
+//!
 #![warn(missing_docs)]
 
+pub mod bandwidth;
 pub mod datasets;
 pub mod error;
+pub mod index;
 pub mod kernel;
 pub mod learner;
+pub(crate) mod linalg;
+pub mod local_model;
+pub mod local_params;
+pub mod lwpls;
 pub mod lwpr;
+pub mod lwr;
+pub mod memory;
 pub mod metric;
 pub mod metrics;
 pub mod norm;
+pub mod projection;
 pub mod rfwr;
 pub mod table;
 
 pub use error::{Error, Result};
 pub use kernel::Kernel;
 pub use learner::Learner;
+pub use lwpls::{Lwpls, LwplsParams};
 pub use lwpr::{Lwpr, LwprParams};
+pub use lwr::{Lwr, LwrParams};
 pub use metric::Metric;
 pub use norm::Normalization;
 pub use rfwr::{Rfwr, RfwrParams};
