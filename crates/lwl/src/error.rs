@@ -68,6 +68,12 @@ pub enum Error {
         /// The system's message.
         reason: String,
     },
+    /// A model file is malformed, inconsistent or of an unknown kind or version.
+    #[error("malformed model file: {reason}")]
+    Format {
+        /// What is wrong, naming the offending part of the file.
+        reason: String,
+    },
     /// A numerical problem that could not be regularised away.
     #[error("numerical failure: {0}")]
     Numerical(String),

@@ -8,6 +8,7 @@
 
 pub mod datasets;
 pub mod error;
+pub mod io;
 pub mod kernel;
 pub mod learner;
 pub mod lwpr;

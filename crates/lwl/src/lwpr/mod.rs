@@ -1,5 +1,6 @@
 //! Locally Weighted Projection Regression (Humanoids paper Tables 2-3, LWPR paper §3).
 
+pub(crate) mod check;
 mod field;
 mod metric;
 mod model;

@@ -1,0 +1,288 @@
+//! Saving and loading lwl's own format: bit-identical predictions, identical continued
+//! learning, and typed errors (never panics) on damaged or hostile files.
+
+use lwl::io::{Encoding, FileKind, Meta, Model, ModelFile};
+use lwl::lwpr::Prediction;
+use lwl::{Error, Kernel, Lwpr, LwprParams};
+use proptest::prelude::*;
+
+/// A deterministic stream of samples of the cross function (plus a second output).
+fn sample(i: usize) -> ([f64; 2], [f64; 2]) {
+    let a = ((i as f64) * 0.618_033_988_75).fract() * 2.0 - 1.0;
+    let b = ((i as f64) * 0.414_213_562_37).fract() * 2.0 - 1.0;
+    let y0 =
+        (-10.0 * a * a).exp().max((-50.0 * b * b).exp()).max(1.25 * (-5.0 * (a * a + b * b)).exp());
+    ([a, b], [y0, a * b + 0.5 * a])
+}
+
+fn train(params: LwprParams, from: usize, n: usize, model: &mut Lwpr) -> Vec<f64> {
+    let _ = params;
+    let mut out = Vec::new();
+    let mut yp = [0.0; 2];
+    for i in from..from + n {
+        let (x, y) = sample(i);
+        model.update(&x, &y, &mut yp).unwrap();
+        out.extend_from_slice(&yp);
+    }
+    out
+}
+
+fn configs() -> Vec<(&'static str, LwprParams)> {
+    let base = LwprParams::new(2, 2).init_d(40.0).init_alpha(100.0).w_gen(0.2);
+    vec![
+        ("diagonal", base.clone()),
+        ("full", base.clone().diag_only(false)),
+        ("meta", base.clone().meta(true)),
+        ("bisquare", base.clone().kernel(Kernel::BiSquare).init_d(10.0)),
+        ("normalised", base.clone().norm_in(vec![0.5, 2.0]).norm_out(vec![3.0, 0.25])),
+        ("direction_terms", base.direction_terms(true).max_projections(2)),
+    ]
+}
+
+fn file_of(model: Lwpr) -> ModelFile {
+    ModelFile {
+        meta: Meta {
+            input_names: vec!["a".into(), "b".into()],
+            output_names: vec!["p".into(), "q".into()],
+        },
+        model: Model::Lwpr(model),
+    }
+}
+
+fn lwpr(f: &ModelFile) -> &Lwpr {
+    match &f.model {
+        Model::Lwpr(m) => m,
+        _ => unreachable!("only LWPR here"),
+    }
+}
+
+fn lwpr_mut(f: &mut ModelFile) -> &mut Lwpr {
+    match &mut f.model {
+        Model::Lwpr(m) => m,
+        _ => unreachable!("only LWPR here"),
+    }
+}
+
+#[test]
+fn every_encoding_predicts_bit_identically_and_keeps_learning_identically() {
+    for (name, params) in configs() {
+        let mut model = params.clone().build().unwrap();
+        train(params.clone(), 0, 3000, &mut model);
+        assert!(model.n_fields().iter().all(|&k| k > 3), "{name}: too few fields to be a test");
+        let original = file_of(model);
+        for enc in [Encoding::Json, Encoding::Binary] {
+            let bytes = original.to_bytes(enc).unwrap();
+            let (mut back, kind) = ModelFile::from_bytes(&bytes).unwrap();
+            assert_eq!(kind, if enc == Encoding::Json { FileKind::Json } else { FileKind::Binary });
+            assert_eq!(back, original, "{name} {enc:?}: state differs after the round trip");
+            let (a, b) = (lwpr(&original), lwpr(&back));
+            let (mut pa, mut pb) = (Prediction::new(2, 2), Prediction::new(2, 2));
+            for i in 0..300 {
+                let x = [(i % 20) as f64 / 9.5 - 1.05, (i / 20) as f64 / 7.0 - 1.05];
+                let (mut ya, mut yb) = ([0.0; 2], [0.0; 2]);
+                a.predict(&x, &mut ya).unwrap();
+                b.predict(&x, &mut yb).unwrap();
+                assert_eq!(ya.map(f64::to_bits), yb.map(f64::to_bits), "{name} {enc:?} at {x:?}");
+                a.predict_detailed(&x, &mut pa).unwrap();
+                b.predict_detailed(&x, &mut pb).unwrap();
+                assert_eq!(pa, pb, "{name} {enc:?}: detailed prediction at {x:?}");
+            }
+            // Continued learning: identical online predictions and identical states.
+            let mut cont = original.clone();
+            let ya = train(params.clone(), 3000, 700, lwpr_mut(&mut cont));
+            let yb = train(params.clone(), 3000, 700, lwpr_mut(&mut back));
+            assert_eq!(
+                ya.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                yb.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{name} {enc:?}: online predictions diverge"
+            );
+            assert_eq!(cont, back, "{name} {enc:?}: states diverge after 700 more updates");
+        }
+    }
+}
+
+#[test]
+fn save_and_load_by_extension() {
+    let dir = std::env::temp_dir().join(format!("lwl-io-rt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let params = LwprParams::new(2, 2).init_d(40.0);
+    let mut model = params.clone().build().unwrap();
+    train(params, 0, 500, &mut model);
+    let f = file_of(model);
+    for name in ["m.json", "m.lwl"] {
+        let p = dir.join(name);
+        f.save(&p).unwrap();
+        let (back, kind) = ModelFile::load(&p).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(kind == FileKind::Json, name.ends_with(".json"));
+    }
+    assert!(std::fs::read(dir.join("m.json")).unwrap().starts_with(b"{\"magic\":\"lwl-model\""));
+    assert!(f.save(&dir.join("m.txt")).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn valid(enc: Encoding) -> Vec<u8> {
+    let params = LwprParams::new(2, 2).init_d(40.0).w_gen(0.2);
+    let mut model = params.clone().build().unwrap();
+    train(params, 0, 400, &mut model);
+    file_of(model).to_bytes(enc).unwrap()
+}
+
+fn reason(bytes: &[u8]) -> String {
+    match ModelFile::from_bytes(bytes) {
+        Err(Error::Format { reason }) => reason,
+        Err(other) => other.to_string(),
+        Ok(_) => panic!("damaged file was accepted"),
+    }
+}
+
+#[test]
+fn damaged_binary_files_name_what_is_wrong() {
+    let good = valid(Encoding::Binary);
+    let mut b = good.clone();
+    b[9] = 7;
+    assert!(reason(&b).contains("version"));
+    let mut b = good.clone();
+    let last = b.len() - 1;
+    b[last] ^= 1;
+    assert!(reason(&b).contains("checksum"));
+    assert!(reason(&good[..good.len() - 3]).contains("truncated"));
+    let mut b = good.clone();
+    b.push(0);
+    assert!(reason(&b).contains("truncated or padded"));
+    assert!(
+        reason(b"LWLMODE").contains("not a model file") || reason(b"LWLMODE").contains("magic")
+    );
+}
+
+/// Re-encodes a binary file after `edit` changed its payload, with a fresh length and checksum,
+/// so that the decoder (not the checksum) has to catch the fault.
+fn reseal(payload: &[u8]) -> Vec<u8> {
+    let mut out = b"LWLMODEL".to_vec();
+    out.extend_from_slice(&1u32.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast_hash(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// CRC-32 (IEEE, reflected, polynomial 0xEDB88320), written out here so the test does not
+/// lean on the implementation it checks.
+fn crc32fast_hash(data: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+#[test]
+fn resealed_hostile_payloads_are_rejected_without_panicking() {
+    let good = valid(Encoding::Binary);
+    let payload = &good[24..];
+    // The hand-written CRC agrees with the file's.
+    assert_eq!(&reseal(payload)[..], &good[..]);
+    // An unknown algorithm.
+    let mut p = payload.to_vec();
+    p[1] = b'x'; // "lwpr" → "lxpr"
+    assert!(reason(&reseal(&p)).contains("unknown algorithm"));
+    // Every single-byte change and every truncation of the payload, resealed: an error or a
+    // model that passed full validation, never a panic.
+    // Every byte of the head and parameters, then a stride through the fields (keeps the
+    // test within a few seconds).
+    let positions: Vec<usize> = (0..payload.len()).filter(|i| *i < 1500 || i % 13 == 0).collect();
+    let mut accepted = 0;
+    for &i in &positions {
+        for delta in [1u8, 0x80, 0xff] {
+            let mut q = payload.to_vec();
+            q[i] = q[i].wrapping_add(delta);
+            if ModelFile::from_bytes(&reseal(&q)).is_ok() {
+                accepted += 1;
+            }
+        }
+    }
+    for len in (0..payload.len()).filter(|i| *i < 1500 || i % 13 == 0) {
+        assert!(ModelFile::from_bytes(&reseal(&payload[..len])).is_err(), "truncated to {len}");
+    }
+    // Most changes hit a length, a count or a range check; those that survive change a
+    // float into another valid float.
+    let tried = 3 * positions.len();
+    assert!(accepted < tried, "{accepted} of {tried} accepted");
+}
+
+#[test]
+fn hostile_lengths_do_not_allocate_beyond_the_file() {
+    // A payload claiming 2^62 input names: postcard sees fewer bytes than that and serde
+    // does not preallocate; decoding fails at the end of the data.
+    let mut p = Vec::new();
+    p.push(4);
+    p.extend_from_slice(b"lwpr");
+    p.extend_from_slice(&[0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x3f]);
+    assert!(ModelFile::from_bytes(&reseal(&p)).is_err());
+    // Parameters claiming a billion inputs with short normalisation vectors.
+    let json = String::from_utf8(valid(Encoding::Json)).unwrap();
+    let hostile = json.replacen("\"n_in\":2", "\"n_in\":1000000000", 1);
+    assert!(reason(hostile.as_bytes()).contains("n_in"));
+    // Huge but consistent dimensions are refused by the memory budget, not attempted.
+    let n = 20_000;
+    let ones = vec!["1.0"; n].join(",");
+    let hostile = json.replacen("\"n_in\":2", &format!("\"n_in\":{n}"), 1).replacen(
+        "\"norm_in\":[1.0,1.0]",
+        &format!("\"norm_in\":[{ones}]"),
+        1,
+    );
+    assert!(reason(hostile.as_bytes()).contains("memory"), "{}", reason(hostile.as_bytes()));
+}
+
+#[test]
+fn damaged_json_files_are_rejected() {
+    let json = String::from_utf8(valid(Encoding::Json)).unwrap();
+    for (from, to, expect) in [
+        ("\"lwl-model\"", "\"lwl-modem\"", "magic"),
+        ("\"format_version\":1", "\"format_version\":2", "version"),
+        ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"rfwr\"", "unknown algorithm"),
+        ("\"w_gen\":0.2", "\"w_gen\":1.2", "w_gen"),
+        ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\"]", "names"),
+        ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\",\"a\"]", "twice"),
+        ("\"lambda\":", "\"lambda\":-", "lambda"),
+        ("\"c\":[", "\"c\":[1e999,", "out of range"),
+    ] {
+        assert!(json.contains(from), "fixture lacks {from}");
+        let bad = json.replacen(from, to, 1);
+        let r = reason(bad.as_bytes());
+        assert!(r.contains(expect), "{from} -> {to}: {r}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+
+    #[test]
+    fn truncated_or_flipped_binary_files_are_errors(cut in 0usize..1_000_000, at in 0usize..1_000_000, bit in 0u8..8) {
+        let good = valid(Encoding::Binary);
+        let cut = cut % good.len();
+        prop_assert!(ModelFile::from_bytes(&good[..cut]).is_err());
+        let mut b = good.clone();
+        let at = at % b.len();
+        b[at] ^= 1 << bit;
+        prop_assert!(ModelFile::from_bytes(&b).is_err());
+    }
+
+    #[test]
+    fn truncated_json_is_an_error_and_flipped_json_never_panics(cut in 0usize..1_000_000, at in 0usize..1_000_000, bit in 0u8..8) {
+        let good = valid(Encoding::Json);
+        let cut = cut % good.len();
+        prop_assert!(ModelFile::from_bytes(&good[..cut]).is_err());
+        let mut b = good.clone();
+        let at = at % b.len();
+        b[at] ^= 1 << bit;
+        // A flipped digit can leave a valid model (JSON has no checksum); it must then have
+        // passed every check.
+        if let Ok((f, _)) = ModelFile::from_bytes(&b) {
+            prop_assert!(f.to_bytes(Encoding::Json).is_ok());
+        }
+    }
+}
