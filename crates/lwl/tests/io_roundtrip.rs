@@ -286,3 +286,17 @@ proptest! {
         }
     }
 }
+
+/// Writes the seed corpus of the `load_lwl` fuzz target (`cargo test -- --ignored`).
+#[test]
+#[ignore]
+fn write_fuzz_corpus() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/load_lwl");
+    std::fs::create_dir_all(&dir).unwrap();
+    let params = LwprParams::new(2, 2).init_d(10.0).w_gen(0.2);
+    let mut model = params.clone().build().unwrap();
+    train(params, 0, 60, &mut model);
+    let f = file_of(model);
+    std::fs::write(dir.join("small.json"), f.to_bytes(Encoding::Json).unwrap()).unwrap();
+    std::fs::write(dir.join("small.lwl"), f.to_bytes(Encoding::Binary).unwrap()).unwrap();
+}
