@@ -1,7 +1,7 @@
 //! The learners `lwl` can drive, built by name from `--set key=value` pairs.
 
 use anyhow::{Result, bail};
-use lwl::Learner;
+use lwl::io::Model;
 use lwl::learner::ParamText;
 
 /// Names accepted by `--algo`.
@@ -34,13 +34,13 @@ fn apply(params: &mut dyn ParamText, spec: &Spec<'_>) -> Result<()> {
     Ok(())
 }
 
-/// Builds the learner `spec.algo`.
-pub fn build(spec: &Spec<'_>) -> Result<Box<dyn Learner>> {
+/// Builds the learner `spec.algo` as a model that can be saved.
+pub fn build_model(spec: &Spec<'_>) -> Result<Model> {
     match spec.algo {
         "lwpr" => {
             let mut p = lwl::LwprParams::new(spec.n_in, spec.n_out);
             apply(&mut p, spec)?;
-            Ok(Box::new(p.build()?))
+            Ok(Model::Lwpr(p.build()?))
         }
         other => bail!("unknown algorithm `{other}` (known: {})", ALGOS.join(", ")),
     }

@@ -12,6 +12,9 @@ pub struct DemoArgs {
     /// Epochs over the 500 training points.
     #[arg(long, default_value_t = 20)]
     pub epochs: usize,
+    /// Where the model, the report and the plots are written.
+    #[arg(long, default_value = "lwl-demo")]
+    pub out_dir: std::path::PathBuf,
 }
 
 /// `lwl demo`.
@@ -39,9 +42,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "Settings: {}",
         eval_args.sets.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(" ")
     );
-    let report = eval::evaluate(&eval_args)?;
+    let (report, model) = eval::evaluate_model(&eval_args)?;
     eval::print_summary(&report);
-    Ok(())
+    crate::plot::write_demo_outputs(&args.out_dir, &report, model)
 }
 
 /// The settings the demo uses.

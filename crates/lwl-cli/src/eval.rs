@@ -330,6 +330,11 @@ pub fn progress(hidden: bool) -> ProgressBar {
 
 /// Runs one evaluation and returns its report.
 pub fn evaluate(args: &EvalArgs) -> Result<Report> {
+    Ok(evaluate_model(args)?.0)
+}
+
+/// Runs one evaluation and returns its report and the trained model.
+pub fn evaluate_model(args: &EvalArgs) -> Result<(Report, lwl::io::Model)> {
     let mut problem = problem(args)?;
     let normalization = args.normalize.then(|| problem.training_std(args.seed));
     let spec = Spec {
@@ -340,12 +345,14 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
         normalization,
         seed: args.seed,
     };
-    let mut model = algos::build(&spec)?;
+    let mut trained = algos::build_model(&spec)?;
+    let model = trained.learner_mut();
     let bar = progress(args.json);
-    let (presentations, spent, curve) = train(model.as_mut(), &mut problem, args.seed, &bar)?;
+    let (presentations, spent, curve) = train(model, &mut problem, args.seed, &bar)?;
     bar.finish_and_clear();
-    let (nmse, predict_us) = test(model.as_ref(), &problem.test)?;
-    Ok(Report {
+    let model = trained.learner();
+    let (nmse, predict_us) = test(model, &problem.test)?;
+    let report = Report {
         algo: args.algo.clone(),
         dataset: problem.name.clone(),
         seed: args.seed,
@@ -366,7 +373,8 @@ pub fn evaluate(args: &EvalArgs) -> Result<Report> {
         predict_us,
         curve,
         diagnostics: model.diagnostics().into_iter().collect(),
-    })
+    };
+    Ok((report, trained))
 }
 
 /// Prints a readable summary.

@@ -1,8 +1,15 @@
 //! `lwl`: locally weighted learning from the command line.
 
 mod algos;
+mod convert;
 mod demo;
 mod eval;
+mod files;
+mod fit;
+mod inspect;
+mod plot;
+mod predict;
+mod update;
 
 use clap::{Parser, Subcommand};
 
@@ -18,8 +25,20 @@ struct Cli {
 enum Command {
     /// Train and test a learner on a benchmark or on CSV files; print the figures.
     Eval(eval::EvalArgs),
-    /// Train LWPR on cross2d and print its learning curve.
+    /// Train LWPR on cross2d, print its learning curve and plot it.
     Demo(demo::DemoArgs),
+    /// Learn a model from a CSV file and save it (.lwl or .json).
+    Fit(fit::FitArgs),
+    /// Continue learning a saved model on more data; write it back atomically.
+    Update(update::UpdateArgs),
+    /// Predict every row of a CSV file with a saved model.
+    Predict(predict::PredictArgs),
+    /// Show what a model file holds.
+    Inspect(inspect::InspectArgs),
+    /// Convert between .lwl and .json, or import an LWPR C library file.
+    Convert(convert::ConvertArgs),
+    /// Plot a learning curve or a 2-D model's receptive fields (PNG or SVG).
+    Plot(plot::PlotArgs),
 }
 
 fn main() {
@@ -27,6 +46,12 @@ fn main() {
     let result = match cli.command {
         Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Fit(args) => fit::run(&args),
+        Command::Update(args) => update::run(&args),
+        Command::Predict(args) => predict::run(&args),
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Convert(args) => convert::run(&args),
+        Command::Plot(args) => plot::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -112,6 +112,14 @@ impl Model {
         }
     }
 
+    /// The model as a boxed learner.
+    pub fn into_learner(self) -> Box<dyn Learner> {
+        match self {
+            // each learner
+            Model::Lwpr(m) => Box::new(m),
+        }
+    }
+
     fn to_json(&self, meta: &Meta) -> Result<Vec<u8>> {
         match self {
             // each learner
