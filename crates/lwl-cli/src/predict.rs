@@ -78,7 +78,7 @@ fn predictions(args: &PredictArgs) -> Result<Vec<u8>> {
         }
         w.write_record(&row)?;
     }
-    Ok(w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)
+    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// `lwl predict`.
