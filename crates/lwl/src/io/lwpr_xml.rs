@@ -324,9 +324,11 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<LwprCModel> {
     if n_in == 0 || n_out == 0 {
         return Err(err(format!("nIn = {n_in}, nOut = {n_out}")));
     }
-    // Each output needs text of its own, so n_out is bounded by the file before allocating.
-    if n_out > bytes.len() || n_in > bytes.len() {
-        return Err(err("nIn/nOut larger than the file could describe"));
+    // Each output needs text of its own, and the default matrices are nIn×nIn: bound both
+    // by the file before allocating.
+    let square = n_in.checked_mul(n_in).and_then(|v| v.checked_mul(16));
+    if n_out > bytes.len() || !square.is_some_and(|b| b <= super::lwpr_state::budget(bytes.len())) {
+        return Err(err(format!("nIn = {n_in}, nOut = {n_out}: larger than the file justifies")));
     }
     let mut m = defaults(n_in, n_out, kernel);
     let mut seen_sub = vec![false; n_out];
