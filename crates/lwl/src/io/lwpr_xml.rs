@@ -327,7 +327,7 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<LwprCModel> {
     // Each output needs text of its own, and the default matrices are nIn×nIn: bound both
     // by the file before allocating.
     let square = n_in.checked_mul(n_in).and_then(|v| v.checked_mul(16));
-    if n_out > bytes.len() || !square.is_some_and(|b| b <= super::lwpr_state::budget(bytes.len())) {
+    if n_out > bytes.len() || square.is_none_or(|b| b > super::lwpr_state::budget(bytes.len())) {
         return Err(err(format!("nIn = {n_in}, nOut = {n_out}: larger than the file justifies")));
     }
     let mut m = defaults(n_in, n_out, kernel);
