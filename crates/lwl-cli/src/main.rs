@@ -1,12 +1,19 @@
 //! `lwl`: locally weighted learning from the command line.
 
 mod algos;
+mod convert;
 mod demo;
 mod eval;
 mod exp_lwpr;
 mod exp_projection;
 mod exp_rfwr;
 mod experiment;
+mod files;
+mod fit;
+mod inspect;
+mod plot;
+mod predict;
+mod update;
 
 use clap::{Parser, Subcommand};
 
@@ -22,8 +29,20 @@ struct Cli {
 enum Command {
     /// Train and test a learner on a benchmark or on CSV files; print the figures.
     Eval(Box<eval::EvalArgs>),
-    /// Train LWPR on cross2d and print its learning curve.
+    /// Train LWPR on cross2d, print its learning curve and plot it.
     Demo(demo::DemoArgs),
+    /// Learn a model from a CSV file and save it (.lwl or .json).
+    Fit(fit::FitArgs),
+    /// Continue learning a saved model on more data; write it back atomically.
+    Update(update::UpdateArgs),
+    /// Predict every row of a CSV file with a saved model.
+    Predict(predict::PredictArgs),
+    /// Show what a model file holds.
+    Inspect(inspect::InspectArgs),
+    /// Convert between .lwl and .json, or import an LWPR C library file.
+    Convert(convert::ConvertArgs),
+    /// Plot a learning curve or a 2-D model's receptive fields (PNG or SVG).
+    Plot(plot::PlotArgs),
     /// Reproduce a paper's experiment (lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift,
     /// projection-mc).
     Experiment(experiment::ExperimentArgs),
@@ -35,6 +54,12 @@ fn main() {
         Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Fit(args) => fit::run(&args),
+        Command::Update(args) => update::run(&args),
+        Command::Predict(args) => predict::run(&args),
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Convert(args) => convert::run(&args),
+        Command::Plot(args) => plot::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -15,6 +15,7 @@ pub mod bandwidth;
 pub mod datasets;
 pub mod error;
 pub mod index;
+pub mod io;
 pub mod kernel;
 pub mod learner;
 pub(crate) mod linalg;
