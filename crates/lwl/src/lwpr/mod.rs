@@ -3,9 +3,14 @@
 mod field;
 mod metric;
 mod model;
+mod neighbours;
+mod cursor;
+#[cfg(test)]
+mod neighbour_tests;
 mod output;
 mod params;
 
+pub use cursor::Cursor;
 pub use model::{FieldView, Lwpr, Prediction};
 pub use output::OutputModel;
 pub use params::{InitD, LWPR_KEYS, LwprParams};

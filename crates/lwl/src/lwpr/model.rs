@@ -3,8 +3,9 @@
 //! of the trustworthy local models.
 
 use super::field::{Field, Trace};
+use super::cursor::Cursor;
 use super::metric::MetricScratch;
-use super::output::OutputModel;
+use super::output::{NO_HINT, OutputModel};
 use super::params::LwprParams;
 use crate::error::{Result, check_len, check_vector};
 use crate::metric::Metric;
@@ -187,6 +188,57 @@ impl Lwpr {
         check_vector("x", x, self.params.n_in)?;
         check_vector("y", y, self.params.n_out)?;
         check_len("y_pred", y_pred.len(), self.params.n_out)?;
+        self.ensure_dim();
+        let Lwpr { params, norm, outputs, scratch, init_metric, .. } = self;
+        norm.input(x, &mut scratch.xn);
+        for (j, out) in outputs.iter_mut().enumerate() {
+            let yn = norm.output(j, y[j]);
+            let (pred, _) = out.update(yn, params, init_metric, scratch, &mut NO_HINT.clone());
+            y_pred[j] = norm.output_back(j, pred);
+        }
+        self.n_updates += 1;
+        Ok(())
+    }
+
+    /// Keeps neighbour lists from now on (Humanoids paper §4.2, with the exact relation
+    /// documented in `lwpr/neighbours.rs`: two fields are neighbours unless their cutoff
+    /// ellipsoids, widened by `√1.5`, are proved disjoint). With them,
+    /// [`Lwpr::predict_with`] and [`Lwpr::update_with`] visit only the neighbourhood of an
+    /// active field found from the cursor, and return bit for bit what the exhaustive
+    /// [`Lwpr::predict`] and [`Lwpr::update`] return. Building costs `O(K² n)` per output;
+    /// afterwards `update` and `update_with` maintain the lists (extra work on field
+    /// creation, pruning, and when a metric shrinks by the factor 1.5). Diagonal metrics
+    /// only: with `diag_only = false` this does nothing and the hinted calls scan every
+    /// field. Neighbour lists are not serialised.
+    pub fn enable_neighbours(&mut self) {
+        let q_lim = self.params.kernel.q_limit(self.params.cutoff);
+        self.ensure_dim();
+        for o in &mut self.outputs {
+            o.enable_neighbours(self.params.diag_only, q_lim);
+        }
+    }
+
+    /// Whether neighbour lists are kept (see [`Lwpr::enable_neighbours`]).
+    pub fn neighbours_enabled(&self) -> bool {
+        self.outputs.first().is_some_and(|o| o.nb.q_limit().is_some())
+    }
+
+    /// Mean neighbour-list length over all fields of all outputs (0 without lists).
+    pub fn mean_neighbours(&self) -> f64 {
+        let (mut sum, mut count) = (0usize, 0usize);
+        for o in &self.outputs {
+            if o.nb.q_limit().is_none() {
+                continue;
+            }
+            for k in 0..o.fields.len() {
+                sum += o.nb.list(k).len();
+                count += 1;
+            }
+        }
+        if count == 0 { 0.0 } else { sum as f64 / count as f64 }
+    }
+
+    fn ensure_dim(&mut self) {
         if self.scratch.xn.len() != self.params.n_in {
             // A deserialised model arrives without scratch (and empty outputs without a dimension).
             self.scratch = UpdateScratch::new(&self.params, self.init_metric.storage_len());
@@ -194,14 +246,62 @@ impl Lwpr {
                 o.set_dim(self.params.n_in);
             }
         }
+    }
+
+    /// [`Lwpr::update`] with the search for the active fields started from `cursor` and
+    /// confined to a neighbourhood when that is provably complete; the model and `y_pred`
+    /// end up bit for bit as with `update`. Enables the neighbour lists on first use
+    /// (an `O(K² n)` build). On error the model and the cursor are unchanged.
+    pub fn update_with(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        cursor: &mut Cursor,
+        y_pred: &mut [f64],
+    ) -> Result<()> {
+        check_vector("x", x, self.params.n_in)?;
+        check_vector("y", y, self.params.n_out)?;
+        check_len("y_pred", y_pred.len(), self.params.n_out)?;
+        self.ensure_dim();
+        if !self.neighbours_enabled() && self.params.diag_only {
+            self.enable_neighbours();
+        }
+        cursor.fit(self.params.n_out);
         let Lwpr { params, norm, outputs, scratch, init_metric, .. } = self;
         norm.input(x, &mut scratch.xn);
         for (j, out) in outputs.iter_mut().enumerate() {
             let yn = norm.output(j, y[j]);
-            let pred = out.update(yn, params, init_metric, scratch);
+            let (pred, confined) =
+                out.update(yn, params, init_metric, scratch, &mut cursor.hints[j]);
+            cursor.count(confined);
             y_pred[j] = norm.output_back(j, pred);
         }
         self.n_updates += 1;
+        Ok(())
+    }
+
+    /// [`Lwpr::predict`] with the search for the active fields started from `cursor` and
+    /// confined to a neighbourhood when that is provably complete; `y` is bit for bit that
+    /// of `predict`. Without neighbour lists it scans every field. Mutates only the cursor.
+    pub fn predict_with(&self, x: &[f64], cursor: &mut Cursor, y: &mut [f64]) -> Result<()> {
+        check_vector("x", x, self.params.n_in)?;
+        check_len("y", y.len(), self.params.n_out)?;
+        cursor.fit(self.params.n_out);
+        let n = self.params.n_in;
+        PREDICT_SCRATCH.with(|cell| {
+            let mut buf = cell.borrow_mut();
+            if buf.len() < 3 * n {
+                buf.resize(3 * n, 0.0);
+            }
+            let (xn, z) = buf.split_at_mut(n);
+            self.norm.input(x, xn);
+            for (j, out) in self.outputs.iter().enumerate() {
+                let (sw, swy, confined) =
+                    out.blend_with(xn, &self.params, &mut z[..2 * n], &mut cursor.hints[j]);
+                cursor.count(confined);
+                y[j] = self.norm.output_back(j, if sw > 0.0 { swy / sw } else { 0.0 });
+            }
+        });
         Ok(())
     }
 

@@ -3,6 +3,7 @@
 
 use super::field::Field;
 use super::model::UpdateScratch;
+use super::neighbours::Neighbours;
 use super::params::LwprParams;
 use crate::metric::Metric;
 use serde::{Deserialize, Serialize};
@@ -15,11 +16,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutputModel {
     pub(crate) fields: Vec<Field>,
-    n: usize,
-    centers: Vec<f64>,
-    diags: Vec<f64>,
+    pub(crate) n: usize,
+    pub(crate) centers: Vec<f64>,
+    pub(crate) diags: Vec<f64>,
     trusted: Vec<bool>,
+    /// Neighbour lists (disabled unless [`OutputModel::enable_neighbours`] was called; not
+    /// serialised).
+    pub(crate) nb: Neighbours,
 }
+
+/// No hint: the exhaustive scan.
+pub(crate) const NO_HINT: usize = usize::MAX;
 
 #[derive(Serialize)]
 struct FieldsRef<'a> {
@@ -54,6 +61,17 @@ impl OutputModel {
             centers: Vec::new(),
             diags: Vec::new(),
             trusted: Vec::new(),
+            nb: Neighbours::default(),
+        }
+    }
+
+    /// Builds the neighbour lists for cutoff radius `q_lim` (diagonal metrics only: with a
+    /// full metric the lists stay disabled and hinted calls scan exhaustively).
+    pub(crate) fn enable_neighbours(&mut self, diag: bool, q_lim: f64) {
+        if diag {
+            self.nb.build(self.n, &self.centers, &self.diags, q_lim);
+        } else {
+            self.nb.clear();
         }
     }
 
@@ -82,6 +100,7 @@ impl OutputModel {
         }
         self.trusted.push(f.trustworthy);
         self.fields.push(f);
+        self.nb.on_push(self.n, &self.centers, &self.diags);
     }
 
     fn remove(&mut self, k: usize) {
@@ -90,6 +109,74 @@ impl OutputModel {
         self.centers.drain(k * n..(k + 1) * n);
         self.diags.drain(k * n..(k + 1) * n);
         self.trusted.remove(k);
+        self.nb.on_remove(n, k);
+    }
+
+    /// `q` of field `k` at `x` from the screening arrays, with the arithmetic (and so the
+    /// rounding) of the diagonal scan.
+    #[inline]
+    fn quad_at(&self, k: usize, x: &[f64]) -> f64 {
+        let n = self.n;
+        let (c, d) = (&self.centers[k * n..(k + 1) * n], &self.diags[k * n..(k + 1) * n]);
+        let mut q = 0.0;
+        for i in 0..n {
+            let t = x[i] - c[i];
+            q += d[i] * t * t;
+        }
+        q
+    }
+
+    /// An active field at `x` whose neighbourhood holds every active field: the hint itself
+    /// if active, else its first active neighbour; `None` when the hint cannot certify
+    /// completeness (no lists, stale lists, bad hint, or neither it nor a neighbour active).
+    #[inline]
+    fn anchor(&self, diag: bool, x: &[f64], q_lim: f64, hint: usize) -> Option<usize> {
+        if !diag || hint >= self.fields.len() || self.nb.q_limit() != Some(q_lim) {
+            return None;
+        }
+        if self.quad_at(hint, x) < q_lim {
+            return Some(hint);
+        }
+        self.nb.list(hint).iter().map(|&j| j as usize).find(|&j| self.quad_at(j, x) < q_lim)
+    }
+
+    /// Like [`OutputModel::scan`], confined to the neighbourhood of the hint when it can
+    /// certify completeness. Visits the same fields in the same (ascending) order with the
+    /// same `q` as the exhaustive scan (see `neighbours.rs` for the proof). Returns whether
+    /// the scan was confined.
+    #[inline]
+    fn scan_hinted(
+        &self,
+        diag: bool,
+        x: &[f64],
+        q_lim: f64,
+        dx: &mut [f64],
+        hint: usize,
+        mut visit: impl FnMut(usize, f64),
+    ) -> bool {
+        let Some(v) = self.anchor(diag, x, q_lim, hint) else {
+            self.scan(diag, x, q_lim, dx, visit);
+            return false;
+        };
+        let mut check = |k: usize| {
+            let q = self.quad_at(k, x);
+            if q < q_lim {
+                visit(k, q);
+            }
+        };
+        let mut v_done = false;
+        for &j in self.nb.list(v) {
+            let j = j as usize;
+            if !v_done && v < j {
+                check(v);
+                v_done = true;
+            }
+            check(j);
+        }
+        if !v_done {
+            check(v);
+        }
+        true
     }
 
     /// Calls `visit(k, q)` for every field `k` whose squared distance `q` to normalised `x`
@@ -120,11 +207,31 @@ impl OutputModel {
     /// scratch of length `2n`.
     #[inline]
     pub(crate) fn blend(&self, xn: &[f64], p: &LwprParams, z: &mut [f64]) -> (f64, f64) {
+        let mut hint = NO_HINT;
+        let (sw, swy, _) = self.blend_with(xn, p, z, &mut hint);
+        (sw, swy)
+    }
+
+    /// [`OutputModel::blend`] starting from field `hint` (see `scan_hinted`); sets `hint` to
+    /// the most activated field (unchanged if none is active) and returns whether the scan
+    /// was confined to a neighbourhood.
+    #[inline]
+    pub(crate) fn blend_with(
+        &self,
+        xn: &[f64],
+        p: &LwprParams,
+        z: &mut [f64],
+        hint: &mut usize,
+    ) -> (f64, f64, bool) {
         let q_lim = p.kernel.q_limit(p.cutoff);
         let (mut sw, mut swy) = (0.0, 0.0);
+        let (mut best_q, mut best_k) = (f64::INFINITY, *hint);
         // `z` holds two working vectors: the projection residual and the distance scratch.
         let (zs, dxs) = z.split_at_mut(self.n);
-        self.scan(p.diag_only, xn, q_lim, dxs, |k, q| {
+        let confined = self.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| {
+            if q < best_q {
+                (best_q, best_k) = (q, k);
+            }
             if !self.trusted[k] {
                 return;
             }
@@ -136,19 +243,26 @@ impl OutputModel {
             sw += w;
             swy += w * f.predict_local(xn, f.n_used(), zs, |_, _| {});
         });
-        (sw, swy)
+        *hint = best_k;
+        (sw, swy, confined)
     }
 
     /// Learns normalised sample `(s.xn, yn)`. Returns the prediction for `x` of the fields as
     /// updated by this sample (the trustworthy ones activated above the cutoff), which the
     /// regression update yields for free: `y − res` after the projections a field predicts with.
+    ///
+    /// `hint` (or [`NO_HINT`]) is the field to start the search of the active fields from
+    /// (see `scan_hinted`); it is set to the most activated field after the update (the new
+    /// field if one was created), with indices as they are after any pruning. The second
+    /// value returned tells whether the search was confined to a neighbourhood.
     pub(crate) fn update(
         &mut self,
         yn: f64,
         p: &LwprParams,
         init_metric: &Metric,
         s: &mut UpdateScratch,
-    ) -> f64 {
+        hint: &mut usize,
+    ) -> (f64, bool) {
         let q_lim = p.kernel.q_limit(p.cutoff);
         let (mut best_w, mut best_i, mut second_w, mut second_i) =
             (0.0f64, usize::MAX, 0.0f64, usize::MAX);
@@ -159,7 +273,8 @@ impl OutputModel {
         // update them; `active` keeps its capacity across calls.
         s.active.clear();
         let active = &mut s.active;
-        self.scan(diag, &s.xn, q_lim, &mut s.dx, |k, q| active.push((k, q)));
+        let confined =
+            self.scan_hinted(diag, &s.xn, q_lim, &mut s.dx, *hint, |k, q| active.push((k, q)));
         for &(k, q) in s.active.iter() {
             let w = p.kernel.weight(q);
             if w <= p.cutoff {
@@ -186,8 +301,10 @@ impl OutputModel {
             self.trusted[k] = f.trustworthy;
             if diag {
                 self.diags[k * n..(k + 1) * n].copy_from_slice(f.metric.d());
+                self.nb.on_metric(n, k, &self.centers, &self.diags);
             }
         }
+        *hint = best_i;
         if best_w <= p.w_gen {
             let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
                 self.fields[best_i].metric.clone()
@@ -200,6 +317,7 @@ impl OutputModel {
             f.update_regression(&s.xn, yn, 1.0, false, &mut s.trace);
             f.anneal_lambda(p.tau_lambda, p.final_lambda);
             self.push(f);
+            *hint = self.fields.len() - 1;
         } else if second_w > p.w_prune {
             let (a, b) = (best_i, second_i);
             let victim = if self.fields[a].metric.log_det() >= self.fields[b].metric.log_det() {
@@ -208,8 +326,10 @@ impl OutputModel {
                 b
             };
             self.remove(victim);
+            let keep = if victim == a { b } else { a };
+            *hint = if keep > victim { keep - 1 } else { keep };
         }
-        if sw > 0.0 { swy / sw } else { 0.0 }
+        (if sw > 0.0 { swy / sw } else { 0.0 }, confined)
     }
 }
 
@@ -295,7 +415,7 @@ mod tests {
 
     fn learn(out: &mut OutputModel, p: &LwprParams, s: &mut UpdateScratch, x: &[f64], y: f64) {
         s.xn.copy_from_slice(x);
-        out.update(y, p, &p.initial_metric().unwrap(), s);
+        out.update(y, p, &p.initial_metric().unwrap(), s, &mut NO_HINT.clone());
     }
 
     #[test]
