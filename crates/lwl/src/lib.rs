@@ -14,6 +14,7 @@ pub mod lwpr;
 pub mod metric;
 pub mod metrics;
 pub mod norm;
+pub mod realtime;
 pub mod table;
 
 pub use error::{Error, Result};
