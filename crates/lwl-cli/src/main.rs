@@ -1,6 +1,7 @@
 //! `lwl`: locally weighted learning from the command line.
 
 mod algos;
+mod bench_realtime;
 mod demo;
 mod eval;
 
@@ -20,6 +21,8 @@ enum Command {
     Eval(Box<eval::EvalArgs>),
     /// Train LWPR on cross2d and print its learning curve.
     Demo(demo::DemoArgs),
+    /// Real-time benchmarks: `lwl bench realtime`, `lwl bench growth`.
+    Bench(bench_realtime::BenchArgs),
 }
 
 fn main() {
@@ -27,6 +30,7 @@ fn main() {
     let result = match cli.command {
         Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Bench(args) => bench_realtime::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -218,6 +218,14 @@ impl Lwpr {
         }
     }
 
+    /// Stops keeping neighbour lists (the hinted calls then scan every field, and
+    /// `update_with` rebuilds them on its next call).
+    pub fn disable_neighbours(&mut self) {
+        for o in &mut self.outputs {
+            o.nb.clear();
+        }
+    }
+
     /// Whether neighbour lists are kept (see [`Lwpr::enable_neighbours`]).
     pub fn neighbours_enabled(&self) -> bool {
         self.outputs.first().is_some_and(|o| o.nb.q_limit().is_some())
