@@ -15,6 +15,7 @@ pub mod metric;
 pub mod metrics;
 pub mod norm;
 pub mod realtime;
+pub mod sim;
 pub mod table;
 
 pub use error::{Error, Result};

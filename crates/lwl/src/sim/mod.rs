@@ -1,0 +1,3 @@
+//! Simulated robots for the demos: rigid-body dynamics integrated with a fixed-step RK4.
+
+pub mod arm2;
