@@ -1,11 +1,30 @@
-//! `lwl demo`: LWPR on the 2-D cross, with its learning curve.
+//! `lwl demo [cross2d|figure8]`: LWPR on the 2-D cross with its learning curve (the
+//! default), or the figure-8 robot demo.
 
 use crate::eval::{self, EvalArgs, Order};
 use anyhow::Result;
 
-/// Arguments of `lwl demo`.
+/// Arguments of `lwl demo`: a demo name, or the cross2d flags directly.
 #[derive(clap::Args, Debug, Clone)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct DemoArgs {
+    #[command(subcommand)]
+    which: Option<Which>,
+    #[command(flatten)]
+    cross: CrossArgs,
+}
+
+#[derive(clap::Subcommand, Debug, Clone)]
+enum Which {
+    /// LWPR learning the 2-D cross function (the default).
+    Cross2d(CrossArgs),
+    /// A two-joint arm tracking a figure 8 with learned inverse dynamics as feedforward.
+    Figure8(crate::figure8::Figure8Args),
+}
+
+/// Arguments of `lwl demo cross2d`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CrossArgs {
     /// Seed of the data and the presentation order.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -16,6 +35,14 @@ pub struct DemoArgs {
 
 /// `lwl demo`.
 pub fn run(args: &DemoArgs) -> Result<()> {
+    match &args.which {
+        None => cross2d(&args.cross),
+        Some(Which::Cross2d(c)) => cross2d(c),
+        Some(Which::Figure8(f)) => crate::figure8::run(f),
+    }
+}
+
+fn cross2d(args: &CrossArgs) -> Result<()> {
     let eval_args = EvalArgs {
         algo: "lwpr".into(),
         dataset: Some("cross2d".into()),

@@ -4,6 +4,8 @@ mod algos;
 mod bench_realtime;
 mod demo;
 mod eval;
+mod figure8;
+mod figure8_plot;
 
 use clap::{Parser, Subcommand};
 
