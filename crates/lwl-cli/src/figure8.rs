@@ -146,11 +146,13 @@ fn build(args: &Figure8Args) -> Result<Model> {
 struct Path {
     from: [f64; 2],
     to: [f64; 2],
+    /// When the transition starts (the figure-8 phase runs on absolute time).
+    t0: f64,
 }
 
 impl Path {
     fn hand(&self, t: f64) -> [f64; 2] {
-        let u = (t / TRANSITION).clamp(0.0, 1.0);
+        let u = ((t - self.t0) / TRANSITION).clamp(0.0, 1.0);
         let s = u * u * (3.0 - 2.0 * u);
         let c = [self.from[0] + s * (self.to[0] - self.from[0]), self.from[1] + s * (self.to[1] - self.from[1])];
         let w = 2.0 * std::f64::consts::PI / PERIOD;
@@ -172,6 +174,8 @@ impl Path {
 struct Sim {
     arm: Arm2,
     s: State,
+    /// Simulated time, s.
+    t: f64,
     /// Hand paths, desired and actual, of the current recording.
     rec: Vec<([f64; 2], [f64; 2])>,
 }
@@ -192,8 +196,10 @@ impl Sim {
         let per_sec = (1.0 / DT).round() as usize;
         let (mut sum, mut errs) = (0.0, Vec::new());
         let mut tau_ff = [0.0; 2];
+        let t_start = self.t;
         for k in 0..steps {
-            let t = k as f64 * DT;
+            let t = t_start + k as f64 * DT;
+            let rel = t - t_start;
             let (qd, dqd, ddqd) = path.desired(&self.arm, t);
             if ff {
                 model.predict(&[qd[0], qd[1], dqd[0], dqd[1], ddqd[0], ddqd[1]], &mut tau_ff)?;
@@ -204,7 +210,7 @@ impl Sim {
             }
             let e2 = (qd[0] - self.s.q[0]).powi(2) + (qd[1] - self.s.q[1]).powi(2);
             sum += e2;
-            if t >= rec.0 && t < rec.1 {
+            if rel >= rec.0 && rel < rec.1 {
                 self.rec.push((self.arm.hand(qd), self.arm.hand(self.s.q)));
             }
             if learn {
@@ -213,6 +219,7 @@ impl Sim {
                 model.learn(&x, &tau)?;
             }
             self.s = self.arm.step(&self.s, tau, DT);
+            self.t = t_start + (k + 1) as f64 * DT;
             if !self.s.q.iter().chain(&self.s.dq).all(|v| v.is_finite()) {
                 bail!("the simulated arm diverged");
             }
@@ -233,10 +240,10 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
         bail!("--seconds must be at least 2");
     }
     let arm = Arm2::default();
-    let upper = Path { from: UPPER, to: UPPER };
+    let upper = Path { from: UPPER, to: UPPER, t0: 0.0 };
     let start = |path: Path| {
         let (q, dq, _) = path.desired(&arm, 0.0);
-        Sim { arm, s: State { q, dq }, rec: Vec::new() }
+        Sim { arm, s: State { q, dq }, t: 0.0, rec: Vec::new() }
     };
     let mut model = build(args)?;
     // PD alone: settle one period, measure two, record the second.
@@ -248,7 +255,7 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
     // Learning on the upper 8.
     let mut sim = start(upper);
     let s = args.seconds;
-    let mut error_per_second = sim.run(&mut model, upper, 10.0f64.min(s), true, true, (9.0, 9.0 + PERIOD))?;
+    let mut error_per_second = sim.run(&mut model, upper, 10.0f64.min(s), true, true, (10.0f64.min(s) - PERIOD, 10.0f64.min(s)))?;
     let after10 = std::mem::take(&mut sim.rec);
     if s > 10.0 {
         let rest = sim.run(&mut model, upper, s - 10.0, true, true, (s - 10.0 - PERIOD, s - 10.0))?;
@@ -261,9 +268,9 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
         |model: &mut Model, path: Path| joint_rms(&arm, model, path, PERIOD, 2.0 * PERIOD, true);
     let upper8_error_before = frozen(&mut model, upper)?;
     // The lower 8, reached through a transition from where the arm is.
-    let down = Path { from: UPPER, to: LOWER };
+    let down = Path { from: UPPER, to: LOWER, t0: sim.t };
     sim.run(&mut model, down, TRANSITION, true, true, (0.0, 0.0))?;
-    let lower = Path { from: LOWER, to: LOWER };
+    let lower = Path { from: LOWER, to: LOWER, t0: 0.0 };
     let lower_error_per_second = sim.run(&mut model, lower, s, true, true, (0.0, 0.0))?;
     let lower8_error = frozen(&mut model, lower)?;
     let upper8_error_after = frozen(&mut model, upper)?;
@@ -334,4 +341,39 @@ pub fn run(args: &Figure8Args) -> Result<()> {
     println!("Fields per output: {:?}", r.fields);
     println!("Plots: {} and {}", png.display(), svg.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn learning_the_feedforward_reduces_the_tracking_error_without_interference() {
+        let args = Figure8Args {
+            algo: "lwpr".into(),
+            seconds: 8.0,
+            json: true,
+            out_dir: PathBuf::from("unused"),
+            sets: vec![],
+        };
+        let (r, recs) = simulate(&args).unwrap();
+        assert!(r.rms_error_no_ff > 0.1, "PD alone should track badly: {}", r.rms_error_no_ff);
+        assert!(r.rms_error_after_60s < 0.2 * r.rms_error_no_ff, "{r:?}");
+        assert!(r.upper8_error_before < 0.2 * r.rms_error_no_ff, "{r:?}");
+        assert!(r.upper8_error_after < 0.5 * r.rms_error_no_ff, "{r:?}");
+        assert_eq!(r.error_per_second.len(), 8);
+        assert!(recs.iter().all(|rec| rec.len() == 1500));
+    }
+
+    #[test]
+    fn an_unknown_learner_is_an_error() {
+        let args = Figure8Args {
+            algo: "nope".into(),
+            seconds: 3.0,
+            json: true,
+            out_dir: PathBuf::from("unused"),
+            sets: vec![],
+        };
+        assert!(simulate(&args).is_err());
+    }
 }

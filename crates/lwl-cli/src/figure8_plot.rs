@@ -39,13 +39,24 @@ where
         "after 10 s of learning".to_string(),
         format!("after {} s of learning", r.seconds),
     ];
+    // One square frame for all three paths, holding every point drawn.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for (d, a) in recs.iter().flatten() {
+        for i in 0..2 {
+            lo[i] = lo[i].min(d[i]).min(a[i]);
+            hi[i] = hi[i].max(d[i]).max(a[i]);
+        }
+    }
+    let half = 0.5 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-3) * 1.05;
+    let mid = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    let (xr, yr) = ((mid[0] - half)..(mid[0] + half), (mid[1] - half)..(mid[1] + half));
     for (k, rec) in recs.iter().enumerate() {
         let mut chart = ChartBuilder::on(&panels[k])
             .caption(&titles[k], ("sans-serif", 24))
             .margin(15)
             .x_label_area_size(35)
             .y_label_area_size(50)
-            .build_cartesian_2d(0.15f64..0.55, 0.25f64..0.65)
+            .build_cartesian_2d(xr.clone(), yr.clone())
             .map_err(err)?;
         chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(err)?;
         chart
@@ -66,13 +77,14 @@ where
             .map_err(err)?;
     }
     let e = &r.error_per_second;
-    let top = e.iter().copied().fold(r.rms_error_no_ff, f64::max) * 1.1;
+    let top = e.iter().copied().fold(r.rms_error_no_ff, f64::max) * 1.5;
+    let bottom = e.iter().copied().fold(top, f64::min).max(1e-6) / 1.5;
     let mut chart = ChartBuilder::on(&panels[3])
-        .caption("RMS joint error per second, upper 8", ("sans-serif", 24))
+        .caption("RMS joint error per second, upper 8 (log scale)", ("sans-serif", 24))
         .margin(15)
         .x_label_area_size(35)
         .y_label_area_size(60)
-        .build_cartesian_2d(0f64..e.len() as f64, 0f64..top.max(1e-6))
+        .build_cartesian_2d(0f64..e.len() as f64, (bottom..top.max(2.0 * bottom)).log_scale())
         .map_err(err)?;
     chart.configure_mesh().x_desc("seconds of learning").y_desc("rad").draw().map_err(err)?;
     chart
