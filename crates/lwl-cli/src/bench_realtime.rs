@@ -486,8 +486,15 @@ fn growth(args: &GrowthArgs) -> Result<()> {
     if !args.json {
         println!(
             "{:>8} {:>8} {:>10} {:>14} {:>14} {:>8} {:>14} {:>14} {:>8}",
-            "samples", "fields", "neighbours", "lookup exh µs", "lookup nb µs", "speedup",
-            "update exh µs", "update nb µs", "speedup"
+            "samples",
+            "fields",
+            "neighbours",
+            "lookup exh µs",
+            "lookup nb µs",
+            "speedup",
+            "update exh µs",
+            "update nb µs",
+            "speedup"
         );
     }
     for _ in 0..args.checkpoints.max(1) {
@@ -543,7 +550,15 @@ fn growth(args: &GrowthArgs) -> Result<()> {
         } else {
             println!(
                 "{:>8} {:>8.1} {:>10.1} {:>14.2} {:>14.2} {:>7.2}x {:>14.2} {:>14.2} {:>7.2}x",
-                p.samples, p.fields, p.mean_neighbours, le, ln, le / ln, ue, un, ue / un
+                p.samples,
+                p.fields,
+                p.mean_neighbours,
+                le,
+                ln,
+                le / ln,
+                ue,
+                un,
+                ue / un
             );
         }
     }

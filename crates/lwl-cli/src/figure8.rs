@@ -154,7 +154,10 @@ impl Path {
     fn hand(&self, t: f64) -> [f64; 2] {
         let u = ((t - self.t0) / TRANSITION).clamp(0.0, 1.0);
         let s = u * u * (3.0 - 2.0 * u);
-        let c = [self.from[0] + s * (self.to[0] - self.from[0]), self.from[1] + s * (self.to[1] - self.from[1])];
+        let c = [
+            self.from[0] + s * (self.to[0] - self.from[0]),
+            self.from[1] + s * (self.to[1] - self.from[1]),
+        ];
         let w = 2.0 * std::f64::consts::PI / PERIOD;
         [c[0] + 0.10 * (2.0 * w * t).sin(), c[1] + 0.15 * (w * t).sin()]
     }
@@ -206,7 +209,8 @@ impl Sim {
             }
             let mut tau = [0.0; 2];
             for i in 0..2 {
-                tau[i] = KP[i] * (qd[i] - self.s.q[i]) + KD[i] * (dqd[i] - self.s.dq[i]) + tau_ff[i];
+                tau[i] =
+                    KP[i] * (qd[i] - self.s.q[i]) + KD[i] * (dqd[i] - self.s.dq[i]) + tau_ff[i];
             }
             let e2 = (qd[0] - self.s.q[0]).powi(2) + (qd[1] - self.s.q[1]).powi(2);
             sum += e2;
@@ -255,10 +259,18 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
     // Learning on the upper 8.
     let mut sim = start(upper);
     let s = args.seconds;
-    let mut error_per_second = sim.run(&mut model, upper, 10.0f64.min(s), true, true, (10.0f64.min(s) - PERIOD, 10.0f64.min(s)))?;
+    let mut error_per_second = sim.run(
+        &mut model,
+        upper,
+        10.0f64.min(s),
+        true,
+        true,
+        (10.0f64.min(s) - PERIOD, 10.0f64.min(s)),
+    )?;
     let after10 = std::mem::take(&mut sim.rec);
     if s > 10.0 {
-        let rest = sim.run(&mut model, upper, s - 10.0, true, true, (s - 10.0 - PERIOD, s - 10.0))?;
+        let rest =
+            sim.run(&mut model, upper, s - 10.0, true, true, (s - 10.0 - PERIOD, s - 10.0))?;
         error_per_second.extend(rest);
     }
     let after_s = std::mem::take(&mut sim.rec);
@@ -290,7 +302,14 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
 }
 
 /// RMS joint error over `[from, from + len)` of a run starting on `path` (learning off).
-fn joint_rms(arm: &Arm2, model: &mut Model, path: Path, from: f64, len: f64, ff: bool) -> Result<f64> {
+fn joint_rms(
+    arm: &Arm2,
+    model: &mut Model,
+    path: Path,
+    from: f64,
+    len: f64,
+    ff: bool,
+) -> Result<f64> {
     let (q, dq, _) = path.desired(arm, 0.0);
     let mut s = State { q, dq };
     let steps = ((from + len) / DT).round() as usize;

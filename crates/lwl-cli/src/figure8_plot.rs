@@ -60,12 +60,18 @@ where
             .map_err(err)?;
         chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(err)?;
         chart
-            .draw_series(LineSeries::new(rec.iter().map(|(d, _)| (d[0], d[1])), BLUE.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                rec.iter().map(|(d, _)| (d[0], d[1])),
+                BLUE.stroke_width(2),
+            ))
             .map_err(err)?
             .label("desired")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
         chart
-            .draw_series(LineSeries::new(rec.iter().map(|(_, a)| (a[0], a[1])), RED.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                rec.iter().map(|(_, a)| (a[0], a[1])),
+                RED.stroke_width(2),
+            ))
             .map_err(err)?
             .label("actual")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));

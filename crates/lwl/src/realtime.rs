@@ -249,7 +249,10 @@ mod tests {
             let distinct: std::collections::BTreeSet<u64> = seen.iter().map(|s| s.0).collect();
             assert!(distinct.len() > 2, "the reader saw too few versions to test anything");
             for (v, p) in seen {
-                assert_eq!(p, reference[v as usize], "snapshot {v} is not the model at its publish point");
+                assert_eq!(
+                    p, reference[v as usize],
+                    "snapshot {v} is not the model at its publish point"
+                );
             }
         }
     }

@@ -1,12 +1,12 @@
 //! Locally Weighted Projection Regression (Humanoids paper Tables 2-3, LWPR paper §3).
 
+mod cursor;
 mod field;
 mod metric;
 mod model;
-mod neighbours;
-mod cursor;
 #[cfg(test)]
 mod neighbour_tests;
+mod neighbours;
 mod output;
 mod params;
 

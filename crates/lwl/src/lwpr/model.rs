@@ -2,8 +2,8 @@
 //! creation at `w_gen`, pruning at `w_prune`, and prediction by the normalised weighted mean
 //! of the trustworthy local models.
 
-use super::field::{Field, Trace};
 use super::cursor::Cursor;
+use super::field::{Field, Trace};
 use super::metric::MetricScratch;
 use super::output::{NO_HINT, OutputModel};
 use super::params::LwprParams;
@@ -193,7 +193,7 @@ impl Lwpr {
         norm.input(x, &mut scratch.xn);
         for (j, out) in outputs.iter_mut().enumerate() {
             let yn = norm.output(j, y[j]);
-            let (pred, _) = out.update(yn, params, init_metric, scratch, &mut NO_HINT.clone());
+            let (pred, _) = out.update(yn, params, init_metric, scratch, &mut { NO_HINT });
             y_pred[j] = norm.output_back(j, pred);
         }
         self.n_updates += 1;

@@ -55,7 +55,8 @@ fn run_case(seed: u64, counts: &mut Counts) {
             let h = rng.random_range(0.01..0.3);
             x.iter_mut().for_each(|v| *v = (*v + h * rng.random_range(-1.0..1.0)).clamp(-1.5, 1.5));
         }
-        let y: Vec<f64> = (0..n_out).map(|j| target(&x, j) + 0.05 * rng.random_range(-1.0..1.0)).collect();
+        let y: Vec<f64> =
+            (0..n_out).map(|j| target(&x, j) + 0.05 * rng.random_range(-1.0..1.0)).collect();
         let before: Vec<usize> = exhaustive.n_fields();
         exhaustive.update(&x, &y, &mut ya).unwrap();
         hinted.update_with(&x, &y, &mut cur, &mut yb).unwrap();
@@ -100,11 +101,19 @@ fn hinted_paths_equal_the_exhaustive_ones_bit_for_bit_on_random_models_and_strea
     for seed in 0..60 {
         run_case(seed, &mut counts);
     }
-    eprintln!("created {} pruned {} confined {} exhaustive {} recertified {}", counts.created, counts.pruned, counts.confined, counts.exhaustive, counts.recertified);
+    eprintln!(
+        "created {} pruned {} confined {} exhaustive {} recertified {}",
+        counts.created, counts.pruned, counts.confined, counts.exhaustive, counts.recertified
+    );
     // The cases exercised what they are meant to.
     assert!(counts.created > 500, "{}", counts.created);
     assert!(counts.pruned > 20, "{}", counts.pruned);
-    assert!(counts.confined > 10 * counts.exhaustive / 2, "{} vs {}", counts.confined, counts.exhaustive);
+    assert!(
+        counts.confined > 10 * counts.exhaustive / 2,
+        "{} vs {}",
+        counts.confined,
+        counts.exhaustive
+    );
     assert!(counts.exhaustive > 100);
     assert!(counts.recertified > 10, "{}", counts.recertified);
 }

@@ -81,7 +81,7 @@ impl Neighbours {
     pub(crate) fn build(&mut self, n: usize, centers: &[f64], diags: &[f64], r: f64) {
         self.clear();
         self.r = Some(r);
-        let k_count = if n == 0 { 0 } else { centers.len() / n };
+        let k_count = centers.len().checked_div(n).unwrap_or(0);
         for k in 0..k_count {
             self.floors.extend(diags[k * n..(k + 1) * n].iter().map(|d| d / WIDEN));
             self.lists.push(Vec::new());
@@ -273,7 +273,8 @@ mod tests {
         let steps = 400;
         for i in 0..=steps {
             for j in 0..=steps {
-                let x = [-4.0 + 8.0 * i as f64 / steps as f64, -4.0 + 8.0 * j as f64 / steps as f64];
+                let x =
+                    [-4.0 + 8.0 * i as f64 / steps as f64, -4.0 + 8.0 * j as f64 / steps as f64];
                 let qa: f64 = (0..2).map(|l| a[l] * (x[l] - ca[l]).powi(2)).sum();
                 let qb: f64 = (0..2).map(|l| b[l] * (x[l] - cb[l]).powi(2)).sum();
                 best = best.min(qa.max(qb));

@@ -415,7 +415,7 @@ mod tests {
 
     fn learn(out: &mut OutputModel, p: &LwprParams, s: &mut UpdateScratch, x: &[f64], y: f64) {
         s.xn.copy_from_slice(x);
-        out.update(y, p, &p.initial_metric().unwrap(), s, &mut NO_HINT.clone());
+        out.update(y, p, &p.initial_metric().unwrap(), s, &mut { NO_HINT });
     }
 
     #[test]

@@ -191,7 +191,9 @@ mod tests {
             let s = State { q, dq };
             let m = arm.mass_matrix(q);
             let kinetic = 0.5
-                * (m[0][0] * dq[0] * dq[0] + 2.0 * m[0][1] * dq[0] * dq[1] + m[1][1] * dq[1] * dq[1]);
+                * (m[0][0] * dq[0] * dq[0]
+                    + 2.0 * m[0][1] * dq[0] * dq[1]
+                    + m[1][1] * dq[1] * dq[1]);
             2.0 * kinetic - arm.energy(&s) // T − V
         };
         let h = 1e-5;
@@ -205,7 +207,10 @@ mod tests {
             for i in 0..2 {
                 // ∂L/∂q̇_i along the path q(t) = q + q̇ t + ½ q̈ t², q̇(t) = q̇ + q̈ t.
                 let p_at = |t: f64| {
-                    let qt = [q[0] + dq[0] * t + 0.5 * ddq[0] * t * t, q[1] + dq[1] * t + 0.5 * ddq[1] * t * t];
+                    let qt = [
+                        q[0] + dq[0] * t + 0.5 * ddq[0] * t * t,
+                        q[1] + dq[1] * t + 0.5 * ddq[1] * t * t,
+                    ];
                     let dqt = [dq[0] + ddq[0] * t, dq[1] + ddq[1] * t];
                     let (mut up, mut dn) = (dqt, dqt);
                     up[i] += h;
