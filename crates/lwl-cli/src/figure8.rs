@@ -273,7 +273,7 @@ pub fn simulate(args: &Figure8Args) -> Result<(Figure8Report, [Recording; 3])> {
             sim.run(&mut model, upper, s - 10.0, true, true, (s - 10.0 - PERIOD, s - 10.0))?;
         error_per_second.extend(rest);
     }
-    let after_s = std::mem::take(&mut sim.rec);
+    let after_s = if s > 10.0 { std::mem::take(&mut sim.rec) } else { after10.clone() };
     let rms_error_after_10s = error_per_second.get(9).copied().unwrap_or(f64::NAN);
     let rms_error_after_60s = *error_per_second.last().unwrap_or(&f64::NAN);
     let frozen =
