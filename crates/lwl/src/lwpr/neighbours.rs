@@ -210,35 +210,53 @@ impl Neighbours {
     }
 }
 
-/// `g(t) = min_x (1−t) q_a(x) + t q_b(x)` for diagonal metrics `a`, `b` and centres `ca`, `cb`.
+/// `g(t) = min_x (1−t) q_a(x) + t q_b(x)` for diagonal metrics `a`, `b` and centres `ca`,
+/// `cb`, and its derivative `g'(t)`.
 #[inline]
-fn dual(t: f64, ca: &[f64], a: &[f64], cb: &[f64], b: &[f64]) -> f64 {
+fn dual(t: f64, ca: &[f64], a: &[f64], cb: &[f64], b: &[f64]) -> (f64, f64) {
     let s = 1.0 - t;
-    let mut g = 0.0;
+    let (mut g, mut dg) = (0.0, 0.0);
     for l in 0..ca.len() {
         let delta = ca[l] - cb[l];
-        g += t * s * a[l] * b[l] * delta * delta / (s * a[l] + t * b[l]);
+        let k = a[l] * b[l] * delta * delta;
+        let den = s * a[l] + t * b[l];
+        g += k * t * s / den;
+        // d/dt [t s / (s a + t b)] = ((s − t)(s a + t b) − t s (b − a)) / (s a + t b)².
+        dg += k * ((s - t) * den - t * s * (b[l] - a[l])) / (den * den);
     }
-    g
+    (g, dg)
 }
 
 /// Whether the ellipsoids `{x : (x−ca)ᵀ diag(a) (x−ca) < r}` and `{x : (x−cb)ᵀ diag(b) (x−cb)
 /// < r}` are certainly disjoint (a `false` may be a missed certificate; a `true` is proved
 /// by weak duality, see the module documentation).
+///
+/// The search stops early both ways: on a certificate `g(t) > r`, and when the tangents of
+/// the concave `g` already bound its maximum over `[0, 1]` below `r` (no certificate exists).
 pub(crate) fn certainly_disjoint(ca: &[f64], a: &[f64], cb: &[f64], b: &[f64], r: f64) -> bool {
     let thr = r * (1.0 + 1e-8);
     if !thr.is_finite() {
         return false;
     }
-    if dual(0.5, ca, a, cb, b) > thr {
-        return true;
+    let mut upper = f64::INFINITY;
+    let mut probe = |t: f64, upper: &mut f64| -> Option<bool> {
+        let (g, dg) = dual(t, ca, a, cb, b);
+        if g > thr {
+            return Some(true);
+        }
+        // Concavity: g(t') ≤ g(t) + g'(t)(t' − t) on [0, 1].
+        *upper = upper.min(g + (dg * (0.0 - t)).max(dg * (1.0 - t)));
+        if *upper <= thr { Some(false) } else { None }
+    };
+    if let Some(v) = probe(0.5, &mut upper) {
+        return v;
     }
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     let mut t1 = hi - phi * (hi - lo);
     let mut t2 = lo + phi * (hi - lo);
-    let mut g1 = dual(t1, ca, a, cb, b);
-    let mut g2 = dual(t2, ca, a, cb, b);
+    let mut g1 = dual(t1, ca, a, cb, b).0;
+    let mut g2 = dual(t2, ca, a, cb, b).0;
     for _ in 0..GOLDEN_STEPS {
         if g1 > thr || g2 > thr {
             return true;
@@ -248,13 +266,19 @@ pub(crate) fn certainly_disjoint(ca: &[f64], a: &[f64], cb: &[f64], b: &[f64], r
             t1 = t2;
             g1 = g2;
             t2 = lo + phi * (hi - lo);
-            g2 = dual(t2, ca, a, cb, b);
+            if let Some(v) = probe(t2, &mut upper) {
+                return v;
+            }
+            g2 = dual(t2, ca, a, cb, b).0;
         } else {
             hi = t2;
             t2 = t1;
             g2 = g1;
             t1 = hi - phi * (hi - lo);
-            g1 = dual(t1, ca, a, cb, b);
+            if let Some(v) = probe(t1, &mut upper) {
+                return v;
+            }
+            g1 = dual(t1, ca, a, cb, b).0;
         }
     }
     g1 > thr || g2 > thr
@@ -307,13 +331,25 @@ mod tests {
     }
 
     #[test]
+    fn the_derivative_of_the_dual_matches_finite_differences() {
+        let (ca, cb, a, b) = ([0.3, -1.0, 2.0], [1.2, 0.5, -0.3], [2.0, 5.0, 0.1], [7.0, 1.0, 3.0]);
+        for &t in &[0.1, 0.5, 0.83] {
+            let h = 1e-6;
+            let fd =
+                (dual(t + h, &ca, &a, &cb, &b).0 - dual(t - h, &ca, &a, &cb, &b).0) / (2.0 * h);
+            let d = dual(t, &ca, &a, &cb, &b).1;
+            assert!((fd - d).abs() < 1e-6 * (1.0 + d.abs()), "{fd} vs {d}");
+        }
+    }
+
+    #[test]
     fn the_papers_closest_point_value_is_the_dual_at_one_half() {
         let (ca, cb, a, b) = ([0.3, -1.0], [1.2, 0.5], [2.0, 5.0], [7.0, 1.0]);
         // x* = (A + B)^-1 (A ca + B cb), elementwise.
         let xs: Vec<f64> = (0..2).map(|l| (a[l] * ca[l] + b[l] * cb[l]) / (a[l] + b[l])).collect();
         let qa: f64 = (0..2).map(|l| a[l] * (xs[l] - ca[l]).powi(2)).sum();
         let qb: f64 = (0..2).map(|l| b[l] * (xs[l] - cb[l]).powi(2)).sum();
-        let g = dual(0.5, &ca, &a, &cb, &b);
+        let g = dual(0.5, &ca, &a, &cb, &b).0;
         assert!((g - 0.5 * (qa + qb)).abs() < 1e-12 * (1.0 + g));
     }
 }
