@@ -113,15 +113,21 @@ impl OutputModel {
     }
 
     /// `q` of field `k` at `x` from the screening arrays, with the arithmetic (and so the
-    /// rounding) of the diagonal scan.
+    /// rounding) of the diagonal scan; like it, it may stop early once `q ≥ q_lim` (the
+    /// partial sums only grow), so a result below `q_lim` is bit for bit the scan's.
     #[inline]
-    fn quad_at(&self, k: usize, x: &[f64]) -> f64 {
+    fn quad_at(&self, k: usize, x: &[f64], q_lim: f64) -> f64 {
         let n = self.n;
         let (c, d) = (&self.centers[k * n..(k + 1) * n], &self.diags[k * n..(k + 1) * n]);
         let mut q = 0.0;
-        for i in 0..n {
-            let t = x[i] - c[i];
-            q += d[i] * t * t;
+        for ((xc, cc), dc) in x[..n].chunks(8).zip(c.chunks(8)).zip(d.chunks(8)) {
+            for i in 0..xc.len() {
+                let t = xc[i] - cc[i];
+                q += dc[i] * t * t;
+            }
+            if q >= q_lim {
+                break;
+            }
         }
         q
     }
@@ -134,10 +140,10 @@ impl OutputModel {
         if !diag || hint >= self.fields.len() || self.nb.q_limit() != Some(q_lim) {
             return None;
         }
-        if self.quad_at(hint, x) < q_lim {
+        if self.quad_at(hint, x, q_lim) < q_lim {
             return Some(hint);
         }
-        self.nb.list(hint).iter().map(|&j| j as usize).find(|&j| self.quad_at(j, x) < q_lim)
+        self.nb.list(hint).iter().map(|&j| j as usize).find(|&j| self.quad_at(j, x, q_lim) < q_lim)
     }
 
     /// Like [`OutputModel::scan`], confined to the neighbourhood of the hint when it can
@@ -159,7 +165,7 @@ impl OutputModel {
             return false;
         };
         let mut check = |k: usize| {
-            let q = self.quad_at(k, x);
+            let q = self.quad_at(k, x, q_lim);
             if q < q_lim {
                 visit(k, q);
             }
