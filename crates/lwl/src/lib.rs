@@ -30,3 +30,8 @@ pub use table::Table;
 #[cfg(doctest)]
 #[doc = include_str!("../../../README.md")]
 struct ReadmeDoctests;
+
+/// The real-time guide's Rust examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/realtime.md")]
+struct RealtimeDocDoctests;

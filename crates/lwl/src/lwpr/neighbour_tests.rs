@@ -109,7 +109,7 @@ fn hinted_paths_equal_the_exhaustive_ones_bit_for_bit_on_random_models_and_strea
     assert!(counts.created > 500, "{}", counts.created);
     assert!(counts.pruned > 20, "{}", counts.pruned);
     assert!(
-        counts.confined > 10 * counts.exhaustive / 2,
+        counts.confined > 3 * counts.exhaustive,
         "{} vs {}",
         counts.confined,
         counts.exhaustive

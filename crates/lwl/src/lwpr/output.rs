@@ -25,6 +25,9 @@ pub struct OutputModel {
     pub(crate) nb: Neighbours,
 }
 
+/// Neighbours of an inactive hint tried as the anchor before falling back to the full scan.
+const ANCHOR_TRIES: usize = 8;
+
 /// No hint: the exhaustive scan.
 pub(crate) const NO_HINT: usize = usize::MAX;
 
@@ -133,7 +136,7 @@ impl OutputModel {
     }
 
     /// An active field at `x` whose neighbourhood holds every active field: the hint itself
-    /// if active, else its first active neighbour; `None` when the hint cannot certify
+    /// if active, else the first active one of its first `ANCHOR_TRIES` neighbours; `None` when the hint cannot certify
     /// completeness (no lists, stale lists, bad hint, or neither it nor a neighbour active).
     #[inline]
     fn anchor(&self, diag: bool, x: &[f64], q_lim: f64, hint: usize) -> Option<usize> {
@@ -143,7 +146,13 @@ impl OutputModel {
         if self.quad_at(hint, x, q_lim) < q_lim {
             return Some(hint);
         }
-        self.nb.list(hint).iter().map(|&j| j as usize).find(|&j| self.quad_at(j, x, q_lim) < q_lim)
+        // A few neighbours only: when the query jumped away, the exhaustive scan is cheaper
+        // than walking a long list first (any active anchor is as good as another).
+        let list = self.nb.list(hint);
+        list[..list.len().min(ANCHOR_TRIES)]
+            .iter()
+            .map(|&j| j as usize)
+            .find(|&j| self.quad_at(j, x, q_lim) < q_lim)
     }
 
     /// Like [`OutputModel::scan`], confined to the neighbourhood of the hint when it can
