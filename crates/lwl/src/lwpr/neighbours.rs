@@ -239,7 +239,7 @@ pub(crate) fn certainly_disjoint(ca: &[f64], a: &[f64], cb: &[f64], b: &[f64], r
         return false;
     }
     let mut upper = f64::INFINITY;
-    let mut probe = |t: f64, upper: &mut f64| -> Option<bool> {
+    let probe = |t: f64, upper: &mut f64| -> Option<bool> {
         let (g, dg) = dual(t, ca, a, cb, b);
         if g > thr {
             return Some(true);
