@@ -163,20 +163,29 @@ impl Neighbours {
             self.floors[k * n + l] = diags[k * n + l] / WIDEN;
         }
         let ku = k as u32;
-        let mut list = std::mem::take(&mut self.lists[k]);
-        list.clear();
+        let old = std::mem::take(&mut self.lists[k]);
+        let mut list = Vec::with_capacity(old.len());
+        // Walk the old (sorted) list alongside `j` so that other fields' lists are touched
+        // only where the relation changes.
+        let mut old_at = 0;
         for j in 0..self.lists.len() {
             if j == k {
                 continue;
             }
+            let was = old_at < old.len() && old[old_at] as usize == j;
+            if was {
+                old_at += 1;
+            }
             let linked = !self.disjoint(n, centers, k, j);
-            let other = &mut self.lists[j];
-            match (other.binary_search(&ku), linked) {
-                (Err(pos), true) => other.insert(pos, ku),
-                (Ok(pos), false) => {
-                    other.remove(pos);
+            if linked != was {
+                let other = &mut self.lists[j];
+                match other.binary_search(&ku) {
+                    Err(pos) if linked => other.insert(pos, ku),
+                    Ok(pos) if !linked => {
+                        other.remove(pos);
+                    }
+                    _ => {}
                 }
-                _ => {}
             }
             if linked {
                 list.push(j as u32);
