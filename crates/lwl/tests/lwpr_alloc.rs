@@ -1,5 +1,5 @@
-//! `update` and `predict` allocate nothing after warm-up, except when an update creates a
-//! field or a projection (a counting allocator proves it).
+//! `update`, `predict` and `predict_with` allocate nothing after warm-up, except when an
+//! update creates a field or a projection (a counting allocator proves it).
 
 use lwl::LwprParams;
 use lwl::datasets::{CrossBenchmark, CrossDim};
@@ -101,4 +101,28 @@ fn update_and_predict_allocate_nothing_after_warm_up() {
         });
         assert_eq!(allocations, 0, "{dim:?}: {allocations} allocations in predict after warm-up");
     }
+}
+
+/// `predict_with` allocates nothing either (the cursor is the caller's). `update_with` may
+/// also allocate when it re-certifies a field's neighbours (see `Lwpr::enable_neighbours`).
+#[test]
+fn predict_with_allocates_nothing() {
+    let mut bench = CrossBenchmark::new(CrossDim::D2, 2);
+    let train = bench.training(5_000);
+    let test = bench.test();
+    let mut model = LwprParams::new(2, 1).init_d(50.0).w_gen(0.2).build().unwrap();
+    let mut cur = lwl::lwpr::Cursor::new(1);
+    let mut yp = [0.0];
+    for i in 0..train.len() {
+        model.update_with(train.xi(i), train.yi(i), &mut cur, &mut yp).unwrap();
+    }
+    let mut y = [0.0];
+    model.predict_with(test.xi(0), &mut cur, &mut y).unwrap();
+    let (_, allocations) = counted(|| {
+        for i in 0..test.len() {
+            model.predict_with(test.xi(i), &mut cur, &mut y).unwrap();
+        }
+    });
+    assert_eq!(allocations, 0);
+    assert!(cur.confined() > cur.exhaustive(), "the test grid is scanned in order");
 }
