@@ -1,6 +1,7 @@
 //! `lwl`: locally weighted learning from the command line.
 
 mod algos;
+mod bench_realtime;
 mod convert;
 mod demo;
 mod eval;
@@ -8,6 +9,8 @@ mod exp_lwpr;
 mod exp_projection;
 mod exp_rfwr;
 mod experiment;
+mod figure8;
+mod figure8_plot;
 mod files;
 mod fit;
 mod inspect;
@@ -46,6 +49,8 @@ enum Command {
     /// Reproduce a paper's experiment (lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift,
     /// projection-mc).
     Experiment(experiment::ExperimentArgs),
+    /// Real-time benchmarks: `lwl bench realtime`, `lwl bench growth`.
+    Bench(bench_realtime::BenchArgs),
 }
 
 fn main() {
@@ -60,6 +65,7 @@ fn main() {
         Command::Inspect(args) => inspect::run(&args),
         Command::Convert(args) => convert::run(&args),
         Command::Plot(args) => plot::run(&args),
+        Command::Bench(args) => bench_realtime::run(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

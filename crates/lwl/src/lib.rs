@@ -29,7 +29,9 @@ pub mod metric;
 pub mod metrics;
 pub mod norm;
 pub mod projection;
+pub mod realtime;
 pub mod rfwr;
+pub mod sim;
 pub mod table;
 
 pub use error::{Error, Result};
@@ -47,3 +49,8 @@ pub use table::Table;
 #[cfg(doctest)]
 #[doc = include_str!("../../../README.md")]
 struct ReadmeDoctests;
+
+/// The real-time guide's Rust examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/realtime.md")]
+struct RealtimeDocDoctests;
