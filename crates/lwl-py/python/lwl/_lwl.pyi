@@ -1,0 +1,120 @@
+"""Type stubs of the native module ``lwl._lwl`` (written by hand; keep in step with
+``crates/lwl-py/src``)."""
+
+import os
+from typing import Any, Literal, Sequence, Union, overload
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+_Array = npt.NDArray[np.float64]
+_ArrayLike = npt.ArrayLike
+_Path = Union[str, "os.PathLike[str]"]
+
+class LWPR:
+    """Locally Weighted Projection Regression, incremental (the Rust ``lwl::Lwpr``)."""
+
+    # Parameters: read-only, by their documented names (see ``get_params``).
+    init_d: Union[float, list[float], list[list[float]]]
+    init_alpha: float
+    penalty: float
+    w_gen: float
+    w_prune: float
+    init_lambda: float
+    final_lambda: float
+    tau_lambda: float
+    init_s2: float
+    add_threshold: float
+    meta: bool
+    meta_rate: float
+    diag_only: bool
+    update_d: bool
+    kernel: Literal["gaussian", "bisquare"]
+    cutoff: float
+    max_projections: int
+    direction_terms: bool
+    norm_in: list[float]
+    norm_out: list[float]
+
+    def __init__(
+        self,
+        n_in: int,
+        n_out: int,
+        *,
+        init_d: Union[float, Sequence[float], Sequence[Sequence[float]], _ArrayLike] = ...,
+        init_alpha: float = ...,
+        penalty: float = ...,
+        w_gen: float = ...,
+        w_prune: float = ...,
+        init_lambda: float = ...,
+        final_lambda: float = ...,
+        tau_lambda: float = ...,
+        init_s2: float = ...,
+        add_threshold: float = ...,
+        meta: bool = ...,
+        meta_rate: float = ...,
+        diag_only: bool = ...,
+        update_d: bool = ...,
+        kernel: Literal["gaussian", "bisquare"] = ...,
+        cutoff: float = ...,
+        max_projections: int = ...,
+        direction_terms: bool = ...,
+        norm_in: Union[float, Sequence[float], _ArrayLike] = ...,
+        norm_out: Union[float, Sequence[float], _ArrayLike] = ...,
+    ) -> None:
+        """Builds an empty model; invalid parameters raise ValueError."""
+    def update(self, x: _ArrayLike, y: _ArrayLike) -> _Array:
+        """Learns one sample or a batch; returns the predictions made before learning."""
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[False] = ..., return_jacobian: Literal[False] = ...
+    ) -> _Array: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[True], return_jacobian: Literal[False] = ...
+    ) -> tuple[_Array, _Array]: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[False], return_jacobian: Literal[True]
+    ) -> tuple[_Array, _Array]: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[True], return_jacobian: Literal[True]
+    ) -> tuple[_Array, _Array, _Array]: ...
+    @property
+    def n_in(self) -> int:
+        """Input dimension."""
+    @property
+    def n_out(self) -> int:
+        """Output dimension."""
+    @property
+    def n_updates(self) -> int:
+        """Number of samples learned."""
+    @property
+    def n_fields(self) -> list[int]:
+        """Number of receptive fields per output."""
+    @property
+    def mean_projections(self) -> float:
+        """Mean number of projections per receptive field."""
+    def get_params(self) -> dict[str, Any]:
+        """Every parameter by its documented name."""
+    def fields(self, output: int = 0) -> list[dict[str, Any]]:
+        """The receptive fields of one output, one dict each (copies)."""
+    def centers(self, output: int = 0) -> _Array:
+        """Centres of the receptive fields of one output, shape (n_fields, n_in)."""
+    def distance_metrics(self, output: int = 0) -> _Array:
+        """Distance metrics D of one output's fields, shape (n_fields, n_in, n_in)."""
+    def to_bytes(self) -> bytes:
+        """The model as bytes."""
+    @staticmethod
+    def from_bytes(data: bytes) -> "LWPR":
+        """The model stored in ``data``."""
+    def save(self, path: _Path) -> None:
+        """Writes the model to a file."""
+    @staticmethod
+    def load(path: _Path) -> "LWPR":
+        """Reads a model written by ``save``."""
+    def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
+    def __eq__(self, other: object) -> bool: ...

@@ -1,0 +1,399 @@
+//! What the binding needs from a Rust model, and the generic `update` / `predict` / pickling
+//! code every Python class shares. A new learner implements [`PyLearner`] and instantiates
+//! [`learner_class!`](crate::learner_class); nothing else changes.
+
+use crate::arrays::{Rows, rows, to_numpy};
+use crate::errors::IntoPyResult;
+use crate::params::{self, ParamValue};
+use crate::serial;
+use lwl::learner::ParamText;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict, PyTuple};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::path::PathBuf;
+
+/// A Rust model the Python package exposes.
+pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + Sync {
+    /// Parameters, settable by their documented names.
+    type Params: ParamText;
+    /// Per-call scratch of [`PyLearner::predict_detailed`].
+    type Scratch: Send;
+    /// Short name written into model bytes (`lwpr`, `rfwr`, ...).
+    const KIND: &'static str;
+    /// Default parameters for the given dimensions.
+    fn default_params(n_in: usize, n_out: usize) -> Self::Params;
+    /// Checks the parameters and builds an empty model.
+    fn build(params: Self::Params) -> lwl::Result<Self>;
+    /// Input dimension.
+    fn n_in(&self) -> usize;
+    /// Output dimension.
+    fn n_out(&self) -> usize;
+    /// Every parameter by its documented name (`n_in`, `n_out` first).
+    fn param_items(&self) -> Vec<(&'static str, ParamValue)>;
+    /// Learns one sample; `y_pred` receives the prediction made before learning it.
+    fn learn(&mut self, x: &[f64], y: &[f64], y_pred: &mut [f64]) -> lwl::Result<()>;
+    /// Predicts one sample.
+    fn predict(&self, x: &[f64], y: &mut [f64]) -> lwl::Result<()>;
+    /// Whether [`PyLearner::predict_detailed`] gives a confidence and a Jacobian.
+    const DETAILED: bool;
+    /// Scratch for [`PyLearner::predict_detailed`].
+    fn scratch(&self) -> Self::Scratch;
+    /// Prediction `y`, one standard deviation `conf` (length `n_out`) and the Jacobian
+    /// `jac` (row-major `n_out × n_in`).
+    fn predict_detailed(
+        &self,
+        x: &[f64],
+        s: &mut Self::Scratch,
+        y: &mut [f64],
+        conf: &mut [f64],
+        jac: &mut [f64],
+    ) -> lwl::Result<()>;
+    /// Consistency check of a model read from bytes.
+    fn check_loaded(&self) -> lwl::Result<()>;
+}
+
+/// `Model(n_in, n_out, **params)`.
+pub fn new_model<M: PyLearner>(
+    n_in: i64,
+    n_out: i64,
+    kwargs: Option<&Bound<'_, PyDict>>,
+) -> PyResult<M> {
+    let mut p =
+        M::default_params(params::dimension("n_in", n_in)?, params::dimension("n_out", n_out)?);
+    params::apply(&mut p, kwargs)?;
+    M::build(p).py()
+}
+
+fn value_error(msg: String) -> PyErr {
+    PyValueError::new_err(msg)
+}
+
+fn check_finite(what: &str, r: &Rows<'_>) -> PyResult<()> {
+    match r.first_non_finite()? {
+        None => Ok(()),
+        Some((i, j, v)) if r.ndim == 2 => {
+            Err(value_error(format!("{what}[{i}, {j}] is not finite ({v})")))
+        }
+        Some((_, j, v)) => Err(value_error(format!("{what}[{j}] is not finite ({v})"))),
+    }
+}
+
+/// Shape checks of `update(x, y)`: returns the number of samples.
+fn check_update_shapes(n_in: usize, n_out: usize, x: &Rows<'_>, y: &Rows<'_>) -> PyResult<usize> {
+    if x.ndim <= 1 {
+        if x.cols != n_in {
+            let hint = if x.ndim == 1 && n_in == 1 {
+                "; pass a 2-D array of shape (N, 1) for a batch"
+            } else {
+                ""
+            };
+            return Err(value_error(format!("x: expected {n_in} inputs, got {}{hint}", x.cols)));
+        }
+        if y.ndim == 2 || y.cols != n_out {
+            return Err(value_error(format!(
+                "y: expected {n_out} outputs for one sample, got shape {:?}",
+                y.shape
+            )));
+        }
+        return Ok(1);
+    }
+    if x.cols != n_in {
+        return Err(value_error(format!("x: expected {n_in} columns (inputs), got {}", x.cols)));
+    }
+    let ok = match y.ndim {
+        2 => y.rows == x.rows && y.cols == n_out,
+        1 => n_out == 1 && y.cols == x.rows,
+        _ => false,
+    };
+    if !ok {
+        return Err(value_error(format!(
+            "y: expected shape ({}, {n_out}){} for x of shape {:?}, got {:?}",
+            x.rows,
+            if n_out == 1 { format!(" or ({},)", x.rows) } else { String::new() },
+            x.shape,
+            y.shape
+        )));
+    }
+    Ok(x.rows)
+}
+
+/// `update(x, y)`: one sample (1-D `x`) or a batch (2-D `x`). Everything is checked before the
+/// first sample is learned, so bad input leaves the model unchanged. The interpreter is
+/// released while learning. Returns the predictions made before each sample was learned, in
+/// the shape of `y`.
+pub fn update<'py, M: PyLearner>(
+    py: Python<'py>,
+    model: &mut M,
+    x: &Bound<'py, PyAny>,
+    y: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (n_in, n_out) = (model.n_in(), model.n_out());
+    let xr = rows(x, "x")?;
+    let yr = rows(y, "y")?;
+    let n = check_update_shapes(n_in, n_out, &xr, &yr)?;
+    check_finite("x", &xr)?;
+    check_finite("y", &yr)?;
+    let (xs, ys) = (xr.data()?, yr.data()?);
+    let out = py.detach(|| -> lwl::Result<Vec<f64>> {
+        let mut out = vec![0.0; n * n_out];
+        for i in 0..n {
+            model.learn(
+                &xs[i * n_in..(i + 1) * n_in],
+                &ys[i * n_out..(i + 1) * n_out],
+                &mut out[i * n_out..(i + 1) * n_out],
+            )?;
+        }
+        Ok(out)
+    });
+    to_numpy(py, out.py()?, &yr.shape)
+}
+
+/// `predict(x, return_conf, return_jacobian)`; the interpreter is released while predicting.
+pub fn predict<'py, M: PyLearner>(
+    py: Python<'py>,
+    model: &M,
+    x: &Bound<'py, PyAny>,
+    return_conf: bool,
+    return_jacobian: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (n_in, n_out) = (model.n_in(), model.n_out());
+    let xr = rows(x, "x")?;
+    if xr.cols != n_in {
+        return Err(value_error(format!(
+            "x: expected {n_in} {}, got {}",
+            if xr.ndim == 2 { "columns (inputs)" } else { "inputs" },
+            xr.cols
+        )));
+    }
+    check_finite("x", &xr)?;
+    let detailed = return_conf || return_jacobian;
+    if detailed && !M::DETAILED {
+        return Err(PyRuntimeError::new_err(format!(
+            "{} gives no confidence or Jacobian",
+            M::KIND
+        )));
+    }
+    let n = xr.rows;
+    let xs = xr.data()?;
+    let (y, conf, jac) = py
+        .detach(|| -> lwl::Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+            let mut y = vec![0.0; n * n_out];
+            if !detailed {
+                for i in 0..n {
+                    model.predict(
+                        &xs[i * n_in..(i + 1) * n_in],
+                        &mut y[i * n_out..(i + 1) * n_out],
+                    )?;
+                }
+                return Ok((y, Vec::new(), Vec::new()));
+            }
+            let mut conf = vec![0.0; n * n_out];
+            let mut jac = vec![0.0; n * n_out * n_in];
+            let mut s = model.scratch();
+            for i in 0..n {
+                model.predict_detailed(
+                    &xs[i * n_in..(i + 1) * n_in],
+                    &mut s,
+                    &mut y[i * n_out..(i + 1) * n_out],
+                    &mut conf[i * n_out..(i + 1) * n_out],
+                    &mut jac[i * n_out * n_in..(i + 1) * n_out * n_in],
+                )?;
+            }
+            Ok((y, conf, jac))
+        })
+        .py()?;
+    let single = xr.ndim <= 1;
+    let y_shape: Vec<usize> = if single { vec![n_out] } else { vec![n, n_out] };
+    let y = to_numpy(py, y, &y_shape)?;
+    if !detailed {
+        return Ok(y);
+    }
+    let mut parts = vec![y];
+    if return_conf {
+        parts.push(to_numpy(py, conf, &y_shape)?);
+    }
+    if return_jacobian {
+        let j_shape: Vec<usize> = if single { vec![n_out, n_in] } else { vec![n, n_out, n_in] };
+        parts.push(to_numpy(py, jac, &j_shape)?);
+    }
+    Ok(PyTuple::new(py, parts)?.into_any())
+}
+
+/// The model's bytes (see [`serial`]).
+pub fn to_bytes<'py, M: PyLearner>(py: Python<'py>, model: &M) -> PyResult<Bound<'py, PyBytes>> {
+    let bytes = serial::to_bytes(M::KIND, model).map_err(PyRuntimeError::new_err)?;
+    Ok(PyBytes::new(py, &bytes))
+}
+
+/// A model from its bytes; malformed bytes are a `ValueError`.
+pub fn from_bytes<M: PyLearner>(bytes: &[u8]) -> PyResult<M> {
+    let m: M = serial::from_bytes(M::KIND, bytes).map_err(PyValueError::new_err)?;
+    m.check_loaded().py()?;
+    Ok(m)
+}
+
+/// Writes the model's bytes to `path`.
+pub fn save<M: PyLearner>(model: &M, path: PathBuf) -> PyResult<()> {
+    let bytes = serial::to_bytes(M::KIND, model).map_err(PyRuntimeError::new_err)?;
+    std::fs::write(&path, bytes).map_err(|e| crate::errors::io_to_py(&path, &e))
+}
+
+/// Reads a model written by [`save`].
+pub fn load<M: PyLearner>(path: PathBuf) -> PyResult<M> {
+    let bytes = std::fs::read(&path).map_err(|e| crate::errors::io_to_py(&path, &e))?;
+    from_bytes(&bytes).map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))
+}
+
+/// A parameter by name, for `model.<name>` attribute access.
+pub fn param_attr<'py, M: PyLearner>(
+    py: Python<'py>,
+    model: &M,
+    class: &str,
+    name: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    model
+        .param_items()
+        .iter()
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.to_object(py))
+        .unwrap_or_else(|| {
+            Err(pyo3::exceptions::PyAttributeError::new_err(format!(
+                "'{class}' object has no attribute '{name}'"
+            )))
+        })
+}
+
+/// Defines a Python class `$name` over the Rust model `$model` (which implements
+/// [`PyLearner`]) with the methods every learner shares; `$extra` adds learner-specific
+/// methods (e.g. views of the receptive fields).
+#[macro_export]
+macro_rules! learner_class {
+    (
+        $(#[$doc:meta])*
+        $class:ident, $name:literal, $model:ty,
+        { $($extra:tt)* }
+    ) => {
+        $(#[$doc])*
+        #[pyo3::pyclass(module = "lwl", name = $name)]
+        pub struct $class {
+            pub(crate) model: $model,
+        }
+
+        #[pyo3::pymethods]
+        impl $class {
+            /// Builds an empty model with `n_in` inputs, `n_out` outputs and parameters given
+            /// by their documented names (see `get_params()`); invalid values raise ValueError.
+            #[new]
+            #[pyo3(signature = (n_in, n_out, **params))]
+            fn py_new(
+                n_in: i64,
+                n_out: i64,
+                params: Option<&pyo3::Bound<'_, pyo3::types::PyDict>>,
+            ) -> pyo3::PyResult<Self> {
+                Ok(Self { model: $crate::learner::new_model(n_in, n_out, params)? })
+            }
+
+            /// Learns one sample (1-D `x` of length n_in, `y` of length n_out) or a batch
+            /// (2-D `x` of shape (N, n_in), `y` of shape (N, n_out), or (N,) when n_out is
+            /// 1), in row order. Returns the predictions made before each sample was learned,
+            /// in the shape of `y`. Bad input raises ValueError and leaves the model unchanged.
+            fn update<'py>(
+                &mut self,
+                py: pyo3::Python<'py>,
+                x: &pyo3::Bound<'py, pyo3::PyAny>,
+                y: &pyo3::Bound<'py, pyo3::PyAny>,
+            ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::PyAny>> {
+                $crate::learner::update(py, &mut self.model, x, y)
+            }
+
+            /// Predicts one sample (1-D `x`, result of shape (n_out,)) or a batch (2-D `x`,
+            /// result (N, n_out)). With `return_conf` also returns one standard deviation of
+            /// a new observation per output; with `return_jacobian` also dy/dx, of shape
+            /// (n_out, n_in) per sample. Several threads may predict at once.
+            #[pyo3(signature = (x, return_conf = false, return_jacobian = false))]
+            fn predict<'py>(
+                &self,
+                py: pyo3::Python<'py>,
+                x: &pyo3::Bound<'py, pyo3::PyAny>,
+                return_conf: bool,
+                return_jacobian: bool,
+            ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::PyAny>> {
+                $crate::learner::predict(py, &self.model, x, return_conf, return_jacobian)
+            }
+
+            /// Input dimension.
+            #[getter]
+            fn n_in(&self) -> usize {
+                $crate::learner::PyLearner::n_in(&self.model)
+            }
+
+            /// Output dimension.
+            #[getter]
+            fn n_out(&self) -> usize {
+                $crate::learner::PyLearner::n_out(&self.model)
+            }
+
+            /// Every parameter by its documented name, as a new dict.
+            fn get_params<'py>(
+                &self,
+                py: pyo3::Python<'py>,
+            ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::types::PyDict>> {
+                $crate::params::to_dict(py, &$crate::learner::PyLearner::param_items(&self.model))
+            }
+
+            /// Parameters are read-only attributes: `model.w_gen`.
+            fn __getattr__<'py>(
+                &self,
+                py: pyo3::Python<'py>,
+                name: &str,
+            ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::PyAny>> {
+                $crate::learner::param_attr(py, &self.model, $name, name)
+            }
+
+            /// The model as bytes (the format `from_bytes`, pickle and `load` read).
+            fn to_bytes<'py>(
+                &self,
+                py: pyo3::Python<'py>,
+            ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::types::PyBytes>> {
+                $crate::learner::to_bytes(py, &self.model)
+            }
+
+            /// The model stored in `data` (from `to_bytes`); malformed data raises ValueError.
+            #[staticmethod]
+            fn from_bytes(data: &[u8]) -> pyo3::PyResult<Self> {
+                Ok(Self { model: $crate::learner::from_bytes(data)? })
+            }
+
+            /// Writes the model to the file `path`; failures raise OSError.
+            fn save(&self, path: std::path::PathBuf) -> pyo3::PyResult<()> {
+                $crate::learner::save(&self.model, path)
+            }
+
+            /// Reads a model written by `save`: a missing file raises FileNotFoundError, a
+            /// malformed one ValueError.
+            #[staticmethod]
+            fn load(path: std::path::PathBuf) -> pyo3::PyResult<Self> {
+                Ok(Self { model: $crate::learner::load(path)? })
+            }
+
+            /// Pickling and `copy.deepcopy` go through `to_bytes` / `from_bytes`.
+            fn __reduce__<'py>(
+                slf: &pyo3::Bound<'py, Self>,
+            ) -> pyo3::PyResult<(pyo3::Bound<'py, pyo3::PyAny>, (pyo3::Bound<'py, pyo3::types::PyBytes>,))> {
+                use pyo3::types::PyAnyMethods;
+                let py = slf.py();
+                let bytes = $crate::learner::to_bytes(py, &slf.borrow().model)?;
+                Ok((slf.get_type().getattr("from_bytes")?, (bytes,)))
+            }
+
+            /// Two models are equal when their whole learned state is.
+            fn __eq__(&self, other: pyo3::PyRef<'_, Self>) -> bool {
+                self.model == other.model
+            }
+
+            $($extra)*
+        }
+    };
+}

@@ -1,0 +1,21 @@
+//! The Python package `lwl`: a thin layer over the Rust crate. It converts arrays, maps errors
+//! to Python exceptions, releases the interpreter around the Rust loops and pickles through
+//! the Rust serialisation; the algorithms live only in `lwl`.
+
+pub mod arrays;
+pub mod errors;
+pub mod learner;
+pub mod lwpr;
+pub mod params;
+pub mod serial;
+
+use pyo3::prelude::*;
+
+/// The native part of the package; `lwl/__init__.py` re-exports it.
+#[pymodule]
+#[pyo3(name = "_lwl")]
+fn lwl_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<lwpr::LWPR>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
