@@ -243,7 +243,10 @@ pub fn save<M: PyLearner>(model: &M, path: PathBuf) -> PyResult<()> {
 /// Reads a model written by [`save`].
 pub fn load<M: PyLearner>(path: PathBuf) -> PyResult<M> {
     let bytes = std::fs::read(&path).map_err(|e| crate::errors::io_to_py(&path, &e))?;
-    from_bytes(&bytes).map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))
+    let m: M = serial::from_bytes(M::KIND, &bytes)
+        .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
+    m.check_loaded().py()?;
+    Ok(m)
 }
 
 /// A parameter by name, for `model.<name>` attribute access.

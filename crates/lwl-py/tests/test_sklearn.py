@@ -1,0 +1,99 @@
+"""The scikit-learn estimator."""
+
+import pickle
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+import lwl
+from lwl.sklearn import LWPRRegressor
+
+
+def expected_failures(estimator):
+    if estimator.init_d == 25.0:
+        return {
+            "check_regressors_train": (
+                "LWPR is a local learner: with the default init_d = 25 (in units of the "
+                "inputs' standard deviation) the 200 points in 10-D of this check each get "
+                "their own receptive field, none becomes trustworthy and the prediction is "
+                "0 (R^2 = 0). With wide fields (init_d=1, the second instance) it passes."
+            )
+        }
+    return {}
+
+
+@parametrize_with_checks(
+    [LWPRRegressor(), LWPRRegressor(init_d=1.0, n_epochs=5, shuffle=True)],
+    expected_failed_checks=expected_failures,
+)
+def test_sklearn_compatible(estimator, check):
+    check(estimator)
+
+
+def test_partial_fit_chunks_equal_update_of_concatenation(cross_train):
+    x, y = cross_train
+    est = LWPRRegressor(init_d=50, normalize=False)
+    for chunk in np.array_split(np.arange(len(x)), 7):
+        est.partial_fit(x[chunk], y[chunk])
+    ref = lwl.LWPR(2, 1, init_d=50)
+    ref.update(x, y)
+    assert est.model_ == ref
+    full = LWPRRegressor(init_d=50, normalize=False).fit(x, y)
+    assert full.model_ == ref
+    np.testing.assert_array_equal(est.predict(x[:100]), ref.predict(x[:100])[:, 0])
+
+
+def test_normalize_uses_training_std(cross_train):
+    x, y = cross_train
+    xs, ys = x * [10.0, 0.1], y * 100.0
+    est = LWPRRegressor(init_d=50).fit(xs, ys)
+    np.testing.assert_allclose(est.model_.norm_in, xs.std(axis=0))
+    np.testing.assert_allclose(est.model_.norm_out, [ys.std()])
+    # Normalised learning does not depend on the units of the data.
+    unscaled = LWPRRegressor(init_d=50).fit(x, y)
+    assert unscaled.model_.n_fields == est.model_.n_fields
+    np.testing.assert_allclose(est.predict(xs[:200]) / 100.0, unscaled.predict(x[:200]),
+                               rtol=1e-6, atol=1e-9)
+
+
+def test_return_std_and_multi_output(cross_train):
+    x, y = cross_train
+    est = LWPRRegressor(init_d=50).fit(x, y)
+    pred, std = est.predict(x[:10], return_std=True)
+    assert pred.shape == std.shape == (10,)
+    assert np.all(std > 0)
+    two = LWPRRegressor(init_d=50).fit(x, np.column_stack([y, 2 * y]))
+    pred, std = two.predict(x[:10], return_std=True)
+    assert pred.shape == std.shape == (10, 2)
+    assert two.score(x, np.column_stack([y, 2 * y])) > 0.8
+
+
+def test_params_validated_in_fit_not_init(cross_train):
+    est = LWPRRegressor(w_gen=-1.0)
+    assert est.get_params()["w_gen"] == -1.0
+    with pytest.raises(ValueError, match="w_gen"):
+        est.fit(*cross_train)
+    est.set_params(w_gen=0.2)
+    assert clone(est).w_gen == 0.2
+    est.fit(*cross_train)
+
+
+def test_partial_fit_checks_dimensions(cross_train):
+    x, y = cross_train
+    est = LWPRRegressor().partial_fit(x[:10], y[:10])
+    with pytest.raises(ValueError, match="features"):
+        est.partial_fit(np.zeros((3, 3)), np.zeros(3))
+    with pytest.raises(ValueError, match="outputs"):
+        est.partial_fit(x[:3], np.zeros((3, 2)))
+
+
+def test_pickled_estimator_predicts_identically(cross_train):
+    x, y = cross_train
+    est = LWPRRegressor(init_d=50).fit(x, y)
+    c = pickle.loads(pickle.dumps(est))
+    np.testing.assert_array_equal(c.predict(x), est.predict(x))
+    c.partial_fit(x[:100], y[:100])
+    est.partial_fit(x[:100], y[:100])
+    assert c.model_ == est.model_
