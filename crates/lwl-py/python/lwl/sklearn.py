@@ -13,9 +13,16 @@ from __future__ import annotations
 from typing import Any, Optional, Sequence, Union
 
 import numpy as np
-from sklearn.base import BaseEstimator, RegressorMixin
-from sklearn.utils import check_random_state
-from sklearn.utils.validation import check_is_fitted, validate_data
+
+try:
+    from sklearn.base import BaseEstimator, RegressorMixin
+    from sklearn.utils import check_random_state
+    from sklearn.utils.validation import check_is_fitted, validate_data
+except ImportError as e:  # scikit-learn is an optional dependency of lwl
+    raise ImportError(
+        "lwl.sklearn needs scikit-learn >= 1.6: pip install scikit-learn "
+        "(or install lwl with its [sklearn] extra)"
+    ) from e
 
 from ._lwl import LWPR
 
