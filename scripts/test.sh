@@ -8,8 +8,9 @@ cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
 cargo test --workspace
 
-# The `lwl` binary the CLI-parity tests compare with (reuses the test profile's artefacts).
-cargo build --profile test -p lwl-cli
+# The `lwl` binary the CLI-parity tests compare with, from the test profile's artefacts
+# (--workspace --tests: the same feature set as `cargo test`, so nothing is rebuilt but the bin)
+cargo build --workspace --profile test --bins --tests
 py_env="${LWL_PY_ENV:-target/pyenv}"
 if [ ! -x "$py_env/bin/python" ]; then
     python3 -m venv "$py_env"

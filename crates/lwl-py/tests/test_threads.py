@@ -1,6 +1,7 @@
 """A model can be used from several Python threads at once for prediction."""
 
 import threading
+import time
 
 import numpy as np
 
@@ -37,3 +38,34 @@ def test_concurrent_predictions_equal_serial(cross_train, grid):
         t.join()
     assert not errors, errors
     assert len(results) == 6
+
+
+def test_update_during_a_prediction_is_refused_not_raced(cross_train):
+    """pyo3's borrow check turns a concurrent update into RuntimeError instead of a race."""
+    m = lwl.LWPR(2, 1, init_d=50)
+    m.update(*cross_train)
+    big = np.tile(cross_train[0], (400, 1))  # 1.2 M predictions: long enough to overlap
+    started = threading.Event()
+
+    def predict():
+        started.set()
+        while True:
+            try:
+                m.predict(big)
+                return
+            except RuntimeError:  # the main thread's update held the model: try again
+                pass
+
+    t = threading.Thread(target=predict)
+    t.start()
+    started.wait()
+    refused = False
+    deadline = time.monotonic() + 60
+    while t.is_alive() and not refused and time.monotonic() < deadline:
+        try:
+            m.update([0.0, 0.0], [0.0])
+        except RuntimeError as e:
+            assert "borrow" in str(e).lower()
+            refused = True
+    t.join()
+    assert refused
