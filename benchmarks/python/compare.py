@@ -211,7 +211,7 @@ def main():
     ap.add_argument("--dataset", choices=["cross2d", "arm7", "all"], default="all")
     ap.add_argument("--data-dir", default=str(Path(__file__).resolve().parents[3] / "shared/data"))
     ap.add_argument("--epochs", type=int, default=1, help="passes over arm7_train.csv")
-    ap.add_argument("--arm7-init-d", type=float, default=0.5)
+    ap.add_argument("--arm7-init-d", type=float, default=1.0)
     ap.add_argument("--arm7-init-alpha", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)

@@ -1,6 +1,13 @@
 //! What the binding needs from a Rust model, and the generic `update` / `predict` / pickling
-//! code every Python class shares. A new learner implements [`PyLearner`] and instantiates
-//! [`learner_class!`](crate::learner_class); nothing else changes.
+//! code every Python class shares.
+//!
+//! Adding a learner (RFWR, LWR, LWPLS) takes: `impl PyLearner for lwl::Rfwr` in its own file
+//! (like `lwpr.rs`), one `learner_class! { RFWR, "RFWR", lwl::Rfwr, { views } }`, one
+//! `m.add_class` line in `lib.rs`, the name in `python/lwl/__init__.py` and `_lwl.pyi`, and a
+//! `RFWRRegressor(_IncrementalRegressor)` in `python/lwl/sklearn.py` whose `__init__` lists
+//! the parameters. Memory-based learners expose `finish_training` (bandwidth selection) in
+//! their `views` block by calling [`PyLearner::finish_training`]; the scikit-learn layer calls
+//! it after every `fit` / `partial_fit` when the model has it.
 
 use crate::arrays::{Rows, rows, to_numpy};
 use crate::errors::IntoPyResult;
@@ -52,6 +59,10 @@ pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + S
     ) -> lwl::Result<()>;
     /// Consistency check of a model read from bytes.
     fn check_loaded(&self) -> lwl::Result<()>;
+    /// Work after a run of updates (memory-based learners select their bandwidth here).
+    fn finish_training(&mut self) -> lwl::Result<()> {
+        Ok(())
+    }
 }
 
 /// `Model(n_in, n_out, **params)`.

@@ -2,10 +2,12 @@
 ``crates/lwl-py/src``)."""
 
 import os
-from typing import Any, Literal, Sequence, Union, overload
+from typing import Any, Literal, Sequence, Union, final, overload
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = ["LWPR", "__version__"]
 
 __version__: str
 
@@ -13,6 +15,7 @@ _Array = npt.NDArray[np.float64]
 _ArrayLike = npt.ArrayLike
 _Path = Union[str, "os.PathLike[str]"]
 
+@final
 class LWPR:
     """Locally Weighted Projection Regression, incremental (the Rust ``lwl::Lwpr``)."""
 
@@ -38,8 +41,8 @@ class LWPR:
     norm_in: list[float]
     norm_out: list[float]
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         n_in: int,
         n_out: int,
         *,
@@ -63,7 +66,7 @@ class LWPR:
         direction_terms: bool = ...,
         norm_in: Union[float, Sequence[float], _ArrayLike] = ...,
         norm_out: Union[float, Sequence[float], _ArrayLike] = ...,
-    ) -> None:
+    ) -> "LWPR":
         """Builds an empty model; invalid parameters raise ValueError."""
     def update(self, x: _ArrayLike, y: _ArrayLike) -> _Array:
         """Learns one sample or a batch; returns the predictions made before learning."""
@@ -117,4 +120,4 @@ class LWPR:
     def load(path: _Path) -> "LWPR":
         """Reads a model written by ``save``."""
     def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...

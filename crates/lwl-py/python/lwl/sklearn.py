@@ -75,10 +75,18 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
                 model.update(X[order], Y[order])
             else:
                 model.update(X, Y)
+        self._finish(model)
         self.model_ = model
         self.n_outputs_ = Y.shape[1]
         self._y_1d = y.ndim == 1
         return self
+
+    @staticmethod
+    def _finish(model: Any) -> None:
+        # Memory-based models (LWR, LWPLS) select their bandwidth after a run of updates.
+        finish = getattr(model, "finish_training", None)
+        if finish is not None:
+            finish()
 
     def partial_fit(self, X: Any, y: Any) -> "_IncrementalRegressor":
         """Learns one more chunk of samples, in the given order (one pass). The first call
@@ -99,6 +107,7 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
                     f"with {self.n_outputs_}"
                 )
         model.update(X, Y)
+        self._finish(model)
         if first:
             self.model_ = model
             self.n_outputs_ = Y.shape[1]
