@@ -172,8 +172,13 @@ pub fn predict<'py, M: PyLearner>(
     let (n_in, n_out) = (model.n_in(), model.n_out());
     let xr = rows(x, "x")?;
     if xr.cols != n_in {
+        let hint = if xr.ndim == 1 && n_in == 1 {
+            "; pass a 2-D array of shape (N, 1) for a batch"
+        } else {
+            ""
+        };
         return Err(value_error(format!(
-            "x: expected {n_in} {}, got {}",
+            "x: expected {n_in} {}, got {}{hint}",
             if xr.ndim == 2 { "columns (inputs)" } else { "inputs" },
             xr.cols
         )));

@@ -104,6 +104,15 @@ def test_bad_parameters_are_value_errors(params, match):
         lwl.LWPR(2, 1, **params)
 
 
+def test_one_input_model_asks_for_2d_batches():
+    m = lwl.LWPR(1, 1)
+    with pytest.raises(ValueError, match=r"shape \(N, 1\) for a batch"):
+        m.update(np.linspace(0, 1, 5), np.zeros(5))
+    with pytest.raises(ValueError, match=r"shape \(N, 1\) for a batch"):
+        m.predict(np.linspace(0, 1, 5))
+    assert m.update(np.linspace(0, 1, 5)[:, None], np.zeros(5)).shape == (5,)
+
+
 @pytest.mark.parametrize("n_in, n_out", [(0, 1), (-2, 1), (2, 0), (2, -1)])
 def test_bad_dimensions(n_in, n_out):
     with pytest.raises(ValueError, match="must be at least 1"):
