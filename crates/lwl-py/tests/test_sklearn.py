@@ -80,6 +80,12 @@ def test_params_validated_in_fit_not_init(cross_train):
     est.fit(*cross_train)
 
 
+@pytest.mark.parametrize("n_epochs", [0, -1, 1.5])
+def test_bad_epochs(cross_train, n_epochs):
+    with pytest.raises(ValueError, match="n_epochs"):
+        LWPRRegressor(n_epochs=n_epochs).fit(*cross_train)
+
+
 def test_partial_fit_checks_dimensions(cross_train):
     x, y = cross_train
     est = LWPRRegressor().partial_fit(x[:10], y[:10])
@@ -97,3 +103,16 @@ def test_pickled_estimator_predicts_identically(cross_train):
     c.partial_fit(x[:100], y[:100])
     est.partial_fit(x[:100], y[:100])
     assert c.model_ == est.model_
+
+
+def test_bad_partial_fit_leaves_the_model_unchanged(cross_train):
+    x, y = cross_train
+    est = LWPRRegressor(init_d=50).partial_fit(x[:500], y[:500])
+    before = pickle.loads(pickle.dumps(est.model_))
+    bad = x[500:600].copy()
+    bad[50, 1] = np.nan
+    with pytest.raises(ValueError):
+        est.partial_fit(bad, y[500:600])
+    with pytest.raises(ValueError):
+        est.partial_fit(x[500:600].astype(complex), y[500:600])
+    assert est.model_ == before

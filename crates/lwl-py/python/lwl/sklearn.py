@@ -66,6 +66,8 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
         n_outputs) from scratch: ``n_epochs`` passes, reshuffled each pass when
         ``shuffle`` is true (seeded by ``random_state``). Returns ``self``."""
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+        if not (isinstance(self.n_epochs, (int, np.integer)) and self.n_epochs >= 1):
+            raise ValueError(f"n_epochs must be an integer >= 1, got {self.n_epochs!r}")
         Y = self._as_2d(np.asarray(y, dtype=np.float64))
         model = self._new_model(X, Y)
         rng = check_random_state(self.random_state)
@@ -91,7 +93,8 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
     def partial_fit(self, X: Any, y: Any) -> "_IncrementalRegressor":
         """Learns one more chunk of samples, in the given order (one pass). The first call
         builds the model (and, with ``normalize``, takes the scales from this chunk).
-        Chunks in a row learn exactly what one call on their concatenation learns."""
+        With fixed scales (``normalize=False`` or ``norm_in``/``norm_out`` given), chunks in a
+        row learn exactly what one call on their concatenation learns."""
         first = not hasattr(self, "model_")
         X, y = validate_data(
             self, X, y, multi_output=True, y_numeric=True, dtype=np.float64, reset=first
