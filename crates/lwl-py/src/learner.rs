@@ -39,7 +39,7 @@ pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + S
     fn n_out(&self) -> usize;
     /// Every parameter by its documented name (`n_in`, `n_out` first).
     fn param_items(&self) -> Vec<(&'static str, ParamValue)>;
-    /// Learns one sample; `y_pred` receives the prediction made before learning it.
+    /// Learns one sample; `y_pred` receives the prediction the model's update computes for it.
     fn learn(&mut self, x: &[f64], y: &[f64], y_pred: &mut [f64]) -> lwl::Result<()>;
     /// Predicts one sample.
     fn predict(&self, x: &[f64], y: &mut [f64]) -> lwl::Result<()>;
@@ -132,8 +132,8 @@ fn check_update_shapes(n_in: usize, n_out: usize, x: &Rows<'_>, y: &Rows<'_>) ->
 
 /// `update(x, y)`: one sample (1-D `x`) or a batch (2-D `x`). Everything is checked before the
 /// first sample is learned, so bad input leaves the model unchanged. The interpreter is
-/// released while learning. Returns the predictions made before each sample was learned, in
-/// the shape of `y`.
+/// released while learning. Returns the prediction the Rust update computes for each sample
+/// (`y_pred` of `Lwpr::update`), in the shape of `y`.
 pub fn update<'py, M: PyLearner>(
     py: Python<'py>,
     model: &mut M,
@@ -316,8 +316,9 @@ macro_rules! learner_class {
 
             /// Learns one sample (1-D `x` of length n_in, `y` of length n_out) or a batch
             /// (2-D `x` of shape (N, n_in), `y` of shape (N, n_out), or (N,) when n_out is
-            /// 1), in row order. Returns the predictions made before each sample was learned,
-            /// in the shape of `y`. Bad input raises ValueError and leaves the model unchanged.
+            /// 1), in row order. Returns the prediction the Rust update computes for each
+            /// sample (see the Rust `update`), in the shape of `y`. Bad input raises
+            /// ValueError and leaves the model unchanged.
             fn update<'py>(
                 &mut self,
                 py: pyo3::Python<'py>,

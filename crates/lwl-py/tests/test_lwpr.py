@@ -33,12 +33,18 @@ def test_batch_update_equals_sample_by_sample(cross_train):
     np.testing.assert_array_equal(batch_pred, single)
 
 
-def test_update_returns_prediction_before_learning(cross_train):
+def test_update_returns_the_online_predictions_row_by_row(cross_train):
+    """The returned values are the model's predictions for each row in turn: once the model
+    has learned, they track the targets row by row (a shifted or wrong row would not)."""
     x, y = cross_train
-    m = fitted(x[:1000], y[:1000])
-    before = m.predict(x[1000])
-    during = m.update(x[1000], y[1000:1001])
-    np.testing.assert_array_equal(before, during)
+    m = lwl.LWPR(2, 1, init_d=50, w_gen=0.2)
+    online = m.update(x, y)
+    late = slice(2000, None)
+    err = np.mean((online[late] - y[late]) ** 2)
+    shifted = np.mean((online[late][1:] - y[late][:-1]) ** 2)
+    assert err < 0.3 * np.var(y)
+    assert shifted > 2 * err
+    np.testing.assert_allclose(m.predict(x[-1]), online[-1:], atol=0.05)
 
 
 def test_shapes_follow_the_input(cross_train):

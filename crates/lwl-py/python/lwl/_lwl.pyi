@@ -69,7 +69,7 @@ class LWPR:
     ) -> "LWPR":
         """Builds an empty model; invalid parameters raise ValueError."""
     def update(self, x: _ArrayLike, y: _ArrayLike) -> _Array:
-        """Learns one sample or a batch; returns the predictions made before learning."""
+        """Learns one sample or a batch; returns the predictions the update computes."""
     @overload
     def predict(
         self, x: _ArrayLike, return_conf: Literal[False] = ..., return_jacobian: Literal[False] = ...
