@@ -11,6 +11,7 @@ type Recording = Vec<([f64; 2], [f64; 2])>;
 
 /// Writes the PNG.
 pub fn draw_png(path: &Path, recs: &[Recording; 3], r: &Figure8Report) -> Result<()> {
+    crate::plot::register_font();
     let root = BitMapBackend::new(path, (1400, 1000)).into_drawing_area();
     draw(&root, recs, r)?;
     root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))
@@ -18,6 +19,7 @@ pub fn draw_png(path: &Path, recs: &[Recording; 3], r: &Figure8Report) -> Result
 
 /// Writes the SVG.
 pub fn draw_svg(path: &Path, recs: &[Recording; 3], r: &Figure8Report) -> Result<()> {
+    crate::plot::register_font();
     let root = SVGBackend::new(path, (1400, 1000)).into_drawing_area();
     draw(&root, recs, r)?;
     root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))

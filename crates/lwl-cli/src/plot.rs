@@ -106,7 +106,8 @@ pub fn parse_curves(v: &serde_json::Value) -> Result<Vec<Series>> {
     Ok(series)
 }
 
-fn register_font() {
+/// Makes the embedded DejaVu Sans the "sans-serif" font of every plot (no system fonts needed).
+pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The embedded DejaVu Sans is a valid font; failure would only mean text-less plots.
