@@ -1,7 +1,7 @@
 //! `lwl demo [cross2d|figure8]`: LWPR on the 2-D cross with its learning curve (the
 //! default), or the figure-8 robot demo.
 
-use crate::eval::{self, EvalArgs, Order};
+use crate::eval::{self, EvalArgs};
 use anyhow::Result;
 
 /// Arguments of `lwl demo`: a demo name, or the cross2d flags directly.
@@ -47,23 +47,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
 
 fn cross2d(args: &CrossArgs) -> Result<()> {
     let eval_args = EvalArgs {
-        algo: "lwpr".into(),
-        dataset: Some("cross2d".into()),
         points: Some(500),
         epochs: Some(args.epochs),
-        stream: None,
-        train: None,
-        test: None,
-        targets: vec![],
-        inputs: vec![],
-        irrelevant: 0,
-        normalize: false,
-        order: Order::Shuffle,
-        seed: args.seed,
-        sets: crate::demo::demo_settings(),
-        checkpoints: 20,
-        latency: 0,
-        json: false,
+        ..EvalArgs::lwpr_cross("cross2d", args.seed, demo_settings())
     };
     println!("LWPR learning the 2-D cross function from 500 noisy points (seed {}).", args.seed);
     println!(

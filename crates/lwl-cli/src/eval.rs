@@ -80,6 +80,32 @@ pub struct EvalArgs {
     pub json: bool,
 }
 
+impl EvalArgs {
+    /// LWPR on a built-in cross data set: a fixed set of `points` × `epochs`, or a stream
+    /// of `stream` points; everything else at its default.
+    pub fn lwpr_cross(dataset: &str, seed: u64, sets: Vec<(String, String)>) -> EvalArgs {
+        EvalArgs {
+            algo: "lwpr".into(),
+            dataset: Some(dataset.into()),
+            points: None,
+            epochs: None,
+            stream: None,
+            train: None,
+            test: None,
+            targets: vec![],
+            inputs: vec![],
+            irrelevant: 0,
+            normalize: false,
+            order: Order::Shuffle,
+            seed,
+            sets,
+            checkpoints: 20,
+            latency: 0,
+            json: false,
+        }
+    }
+}
+
 /// Latency percentiles of single calls, in µs.
 #[derive(Debug, Clone, Serialize)]
 pub struct Percentiles {

@@ -2,7 +2,7 @@
 //! and 20-D (rotated plus 10 irrelevant inputs): learning curves over a stream of fresh
 //! points with field counts and mean projections.
 
-use crate::eval::{self, EvalArgs, Order, Report};
+use crate::eval::{self, EvalArgs, Report};
 use crate::experiment::{ExperimentArgs, Output};
 use anyhow::Result;
 use serde_json::json;
@@ -44,23 +44,9 @@ fn run_one(args: &ExperimentArgs, dataset: &str) -> Result<Report> {
     let mut sets = settings(dataset);
     sets.extend(args.sets.iter().cloned());
     let eval_args = EvalArgs {
-        algo: "lwpr".into(),
-        dataset: Some(dataset.into()),
-        points: None,
-        epochs: None,
         stream: Some(args.points.unwrap_or(100_000)),
-        train: None,
-        test: None,
-        targets: vec![],
-        inputs: vec![],
-        irrelevant: 0,
-        normalize: false,
-        order: Order::Shuffle,
-        seed: args.seed,
-        sets,
-        checkpoints: 20,
-        latency: 0,
         json: true,
+        ..EvalArgs::lwpr_cross(dataset, args.seed, sets)
     };
     eval::evaluate(&eval_args)
 }
