@@ -63,8 +63,6 @@ fn cross2d(args: &CrossArgs) -> Result<()> {
 
 /// The settings the demo uses.
 pub fn demo_settings() -> Vec<(String, String)> {
-    [("init_d", "50"), ("init_alpha", "250"), ("w_gen", "0.2")]
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect()
+    // The tuned 2-D settings of the README's figures (also `lwl experiment lwpr-cross`).
+    crate::exp_lwpr::settings("cross2d")
 }
