@@ -63,6 +63,23 @@ pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + S
     fn finish_training(&mut self) -> lwl::Result<()> {
         Ok(())
     }
+    /// Whether [`PyLearner::learn`] computes a prediction (memory-based learners only store
+    /// the sample; their `update` returns `None`).
+    const ONLINE: bool = true;
+    /// Learns `n` samples (row-major `xs`, `ys`), writing each one's `y_pred` into `out`.
+    /// Learners that can store a batch atomically override this so that a failure late in
+    /// the batch leaves them unchanged.
+    fn learn_batch(&mut self, xs: &[f64], ys: &[f64], out: &mut [f64]) -> lwl::Result<()> {
+        let (n_in, n_out) = (self.n_in(), self.n_out());
+        for i in 0..xs.len() / n_in {
+            self.learn(
+                &xs[i * n_in..(i + 1) * n_in],
+                &ys[i * n_out..(i + 1) * n_out],
+                &mut out[i * n_out..(i + 1) * n_out],
+            )?;
+        }
+        Ok(())
+    }
 }
 
 /// `Model(n_in, n_out, **params)`.
@@ -149,16 +166,14 @@ pub fn update<'py, M: PyLearner>(
     let (xs, ys) = (xr.data()?, yr.data()?);
     let out = py.detach(|| -> lwl::Result<Vec<f64>> {
         let mut out = vec![0.0; n * n_out];
-        for i in 0..n {
-            model.learn(
-                &xs[i * n_in..(i + 1) * n_in],
-                &ys[i * n_out..(i + 1) * n_out],
-                &mut out[i * n_out..(i + 1) * n_out],
-            )?;
-        }
+        model.learn_batch(&xs[..n * n_in], &ys[..n * n_out], &mut out)?;
         Ok(out)
     });
-    to_numpy(py, out.py()?, &yr.shape)
+    let out = out.py()?;
+    if !M::ONLINE {
+        return Ok(py.None().into_bound(py));
+    }
+    to_numpy(py, out, &yr.shape)
 }
 
 /// `predict(x, return_conf, return_jacobian)`; the interpreter is released while predicting.

@@ -6,7 +6,9 @@ pub mod arrays;
 pub mod errors;
 pub mod learner;
 pub mod lwpr;
+pub mod memory;
 pub mod params;
+pub mod rfwr;
 pub mod serial;
 
 use pyo3::prelude::*;
@@ -16,6 +18,9 @@ use pyo3::prelude::*;
 #[pyo3(name = "_lwl")]
 fn lwl_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<lwpr::LWPR>()?;
+    m.add_class::<rfwr::RFWR>()?;
+    m.add_class::<memory::LWR>()?;
+    m.add_class::<memory::LWPLS>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -2,11 +2,15 @@
 
 Low-level models mirror the Rust types and learn one sample (or a batch) at a time:
 
-* :class:`LWPR` -- Locally Weighted Projection Regression.
+* :class:`LWPR` -- Locally Weighted Projection Regression (incremental).
+* :class:`RFWR` -- Receptive Field Weighted Regression (incremental).
+* :class:`LWR` -- locally weighted regression (memory-based).
+* :class:`LWPLS` -- locally weighted partial least squares (memory-based).
 
-scikit-learn estimators over them are in :mod:`lwl.sklearn` (``LWPRRegressor``).
+scikit-learn estimators over them are in :mod:`lwl.sklearn` (``LWPRRegressor``,
+``RFWRRegressor``, ``LWRRegressor``, ``LWPLSRegressor``).
 """
 
-from ._lwl import LWPR, __version__
+from ._lwl import LWPLS, LWPR, LWR, RFWR, __version__
 
-__all__ = ["LWPR", "__version__"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__"]

@@ -7,7 +7,7 @@ from typing import Any, Literal, Sequence, Union, final, overload
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["LWPR", "__version__"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__"]
 
 __version__: str
 
@@ -121,3 +121,206 @@ class LWPR:
         """Reads a model written by ``save``."""
     def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
     def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class RFWR:
+    """Receptive Field Weighted Regression, incremental (the Rust ``lwl::Rfwr``)."""
+
+    init_d: Union[float, list[float], list[list[float]]]
+    init_alpha: float
+    penalty: float
+    w_gen: float
+    w_prune: float
+    init_lambda: float
+    final_lambda: float
+    tau_lambda: float
+    diag_only: bool
+    meta: bool
+    meta_rate: float
+    init_ridge: Union[float, list[float]]
+    bias_ridge: float
+    ridge_rate: float
+    update_d: bool
+    update_ridge: bool
+    outlier_phi: float
+    min_samples: float
+    max_growth: float
+    kernel: Literal["gaussian", "bisquare"]
+    cutoff: float
+    norm_in: list[float]
+    norm_out: list[float]
+    seed: int
+
+    def __new__(
+        cls,
+        n_in: int,
+        n_out: int,
+        *,
+        init_d: Union[float, Sequence[float], Sequence[Sequence[float]], _ArrayLike] = ...,
+        init_alpha: float = ...,
+        penalty: float = ...,
+        w_gen: float = ...,
+        w_prune: float = ...,
+        init_lambda: float = ...,
+        final_lambda: float = ...,
+        tau_lambda: float = ...,
+        diag_only: bool = ...,
+        meta: bool = ...,
+        meta_rate: float = ...,
+        init_ridge: Union[float, Sequence[float], _ArrayLike] = ...,
+        bias_ridge: float = ...,
+        ridge_rate: float = ...,
+        update_d: bool = ...,
+        update_ridge: bool = ...,
+        outlier_phi: float = ...,
+        min_samples: float = ...,
+        max_growth: float = ...,
+        kernel: Literal["gaussian", "bisquare"] = ...,
+        cutoff: float = ...,
+        norm_in: Union[float, Sequence[float], _ArrayLike] = ...,
+        norm_out: Union[float, Sequence[float], _ArrayLike] = ...,
+        seed: int = ...,
+    ) -> "RFWR":
+        """Builds an empty model; invalid parameters raise ValueError."""
+    def update(self, x: _ArrayLike, y: _ArrayLike) -> _Array:
+        """Learns one sample or a batch; returns the predictions the update computes."""
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[False] = ..., return_jacobian: Literal[False] = ...
+    ) -> _Array: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[True], return_jacobian: Literal[False] = ...
+    ) -> tuple[_Array, _Array]: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[False], return_jacobian: Literal[True]
+    ) -> tuple[_Array, _Array]: ...
+    @overload
+    def predict(
+        self, x: _ArrayLike, return_conf: Literal[True], return_jacobian: Literal[True]
+    ) -> tuple[_Array, _Array, _Array]: ...
+    @property
+    def n_in(self) -> int: ...
+    @property
+    def n_out(self) -> int: ...
+    @property
+    def n_updates(self) -> int:
+        """Number of samples learned."""
+    @property
+    def n_fields(self) -> int:
+        """Number of receptive fields (shared by all outputs)."""
+    def stats(self) -> dict[str, int]:
+        """Counters of creations, prunings, re-initialisations, skipped updates."""
+    def centers(self) -> _Array:
+        """Centres of the receptive fields, shape (n_fields, n_in)."""
+    def get_params(self) -> dict[str, Any]: ...
+    def to_bytes(self) -> bytes: ...
+    @staticmethod
+    def from_bytes(data: bytes) -> "RFWR": ...
+    def save(self, path: _Path) -> None: ...
+    @staticmethod
+    def load(path: _Path) -> "RFWR": ...
+    def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+class _Memory:
+    """What LWR and LWPLS share (not a runtime class)."""
+
+    h: float
+    kernel: Literal["gaussian", "bisquare"]
+    cutoff: float
+    ridge: float
+    h_grid: list[float]
+    loo: bool
+    loo_points: int
+    loo_block: int
+    loo_descent: int
+    index: Literal["auto", "tree", "brute"]
+    seed: int
+    norm_in: list[float]
+    norm_out: list[float]
+
+    def update(self, x: _ArrayLike, y: _ArrayLike) -> None:
+        """Stores one sample or a batch (all or nothing)."""
+    def finish_training(self) -> None:
+        """Freezes the metric, builds the index and selects h by leave-one-out."""
+    def predict(self, x: _ArrayLike) -> _Array: ...
+    @property
+    def n_in(self) -> int: ...
+    @property
+    def n_out(self) -> int: ...
+    @property
+    def n_samples(self) -> int:
+        """Number of stored samples."""
+    @property
+    def h_selected(self) -> float:
+        """The metric scale h in use."""
+    def bandwidth_search(self) -> Union[dict[str, Any], None]:
+        """The last leave-one-out search, or None."""
+    def get_params(self) -> dict[str, Any]: ...
+    def to_bytes(self) -> bytes: ...
+    def save(self, path: _Path) -> None: ...
+    def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class LWR(_Memory):
+    """Locally weighted regression, memory-based (the Rust ``lwl::Lwr``)."""
+
+    def __new__(
+        cls,
+        n_in: int,
+        n_out: int,
+        *,
+        h: float = ...,
+        kernel: Literal["gaussian", "bisquare"] = ...,
+        cutoff: float = ...,
+        ridge: float = ...,
+        h_grid: Union[Sequence[float], _ArrayLike] = ...,
+        loo: bool = ...,
+        loo_points: int = ...,
+        loo_block: int = ...,
+        loo_descent: int = ...,
+        index: Literal["auto", "tree", "brute"] = ...,
+        seed: int = ...,
+        norm_in: Union[Sequence[float], _ArrayLike] = ...,
+        norm_out: Union[Sequence[float], _ArrayLike] = ...,
+    ) -> "LWR": ...
+    @staticmethod
+    def from_bytes(data: bytes) -> "LWR": ...
+    @staticmethod
+    def load(path: _Path) -> "LWR": ...
+
+@final
+class LWPLS(_Memory):
+    """Locally weighted partial least squares, memory-based (the Rust ``lwl::Lwpls``)."""
+
+    phi: float
+    n_projections: int
+
+    def __new__(
+        cls,
+        n_in: int,
+        n_out: int,
+        *,
+        h: float = ...,
+        kernel: Literal["gaussian", "bisquare"] = ...,
+        cutoff: float = ...,
+        ridge: float = ...,
+        h_grid: Union[Sequence[float], _ArrayLike] = ...,
+        loo: bool = ...,
+        loo_points: int = ...,
+        loo_block: int = ...,
+        loo_descent: int = ...,
+        index: Literal["auto", "tree", "brute"] = ...,
+        seed: int = ...,
+        norm_in: Union[Sequence[float], _ArrayLike] = ...,
+        norm_out: Union[Sequence[float], _ArrayLike] = ...,
+        phi: float = ...,
+        n_projections: int = ...,
+    ) -> "LWPLS": ...
+    @staticmethod
+    def from_bytes(data: bytes) -> "LWPLS": ...
+    @staticmethod
+    def load(path: _Path) -> "LWPLS": ...

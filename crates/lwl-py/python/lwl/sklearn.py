@@ -2,6 +2,10 @@
 
 * :class:`LWPRRegressor` -- LWPR with ``fit``, ``partial_fit``, ``predict(return_std=...)``
   and ``score``.
+* :class:`RFWRRegressor` -- RFWR, the same interface.
+* :class:`LWRRegressor`, :class:`LWPLSRegressor` -- the memory-based learners: ``fit`` and
+  ``partial_fit`` store the samples, then select the bandwidth by leave-one-out; they give
+  no confidence, so their ``predict`` has no ``return_std``.
 
 Every estimator follows scikit-learn's conventions: ``__init__`` only stores its arguments,
 input is checked with scikit-learn's validation helpers, and the fitted low-level model is
@@ -24,9 +28,9 @@ except ImportError as e:  # scikit-learn is an optional dependency of lwl
         "(or install lwl with its [sklearn] extra)"
     ) from e
 
-from ._lwl import LWPR
+from ._lwl import LWPLS, LWPR, LWR, RFWR
 
-__all__ = ["LWPRRegressor"]
+__all__ = ["LWPLSRegressor", "LWPRRegressor", "LWRRegressor", "RFWRRegressor"]
 
 # Parameters of the estimators that are not parameters of the Rust model.
 _ESTIMATOR_ONLY = ("normalize", "n_epochs", "shuffle", "random_state")
@@ -49,7 +53,7 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
             for k, v in self.get_params(deep=False).items()
             if k not in _ESTIMATOR_ONLY and v is not None
         }
-        if self.normalize:
+        if getattr(self, "normalize", False):
             params.setdefault("norm_in", _column_scale(X))
             params.setdefault("norm_out", _column_scale(Y))
         return params
@@ -216,3 +220,210 @@ class LWPRRegressor(_IncrementalRegressor):
         self.n_epochs = n_epochs
         self.shuffle = shuffle
         self.random_state = random_state
+
+
+class RFWRRegressor(_IncrementalRegressor):
+    """Receptive Field Weighted Regression as a scikit-learn regressor.
+
+    The RFWR parameters have the names, defaults and validation of the Rust ``RfwrParams``
+    (``None`` keeps the Rust default); invalid values raise ``ValueError`` in ``fit``.
+    ``normalize``, ``n_epochs``, ``shuffle`` and ``random_state`` are as in
+    :class:`LWPRRegressor`.
+
+    Attributes
+    ----------
+    model_ : lwl.RFWR
+        The fitted low-level model.
+    n_features_in_ : int
+    n_outputs_ : int
+    """
+
+    _model_class = RFWR
+
+    def __init__(
+        self,
+        init_d: Union[float, Sequence[float], None] = 25.0,
+        init_alpha: float = 1000.0,
+        penalty: float = 1e-7,
+        w_gen: float = 0.1,
+        w_prune: float = 0.9,
+        init_lambda: float = 0.995,
+        final_lambda: float = 0.99999,
+        tau_lambda: float = 0.9999,
+        diag_only: bool = False,
+        meta: bool = False,
+        meta_rate: float = 1000.0,
+        init_ridge: Union[float, Sequence[float], None] = 0.001,
+        bias_ridge: float = 0.001,
+        ridge_rate: float = 0.001,
+        update_d: bool = True,
+        update_ridge: bool = False,
+        outlier_phi: float = 2.576,
+        min_samples: float = 0.0,
+        max_growth: float = 10.0,
+        kernel: str = "gaussian",
+        cutoff: float = 0.001,
+        norm_in: Union[float, Sequence[float], None] = None,
+        norm_out: Union[float, Sequence[float], None] = None,
+        seed: int = 0,
+        normalize: bool = True,
+        n_epochs: int = 1,
+        shuffle: bool = False,
+        random_state: Any = None,
+    ) -> None:
+        self.init_d = init_d
+        self.init_alpha = init_alpha
+        self.penalty = penalty
+        self.w_gen = w_gen
+        self.w_prune = w_prune
+        self.init_lambda = init_lambda
+        self.final_lambda = final_lambda
+        self.tau_lambda = tau_lambda
+        self.diag_only = diag_only
+        self.meta = meta
+        self.meta_rate = meta_rate
+        self.init_ridge = init_ridge
+        self.bias_ridge = bias_ridge
+        self.ridge_rate = ridge_rate
+        self.update_d = update_d
+        self.update_ridge = update_ridge
+        self.outlier_phi = outlier_phi
+        self.min_samples = min_samples
+        self.max_growth = max_growth
+        self.kernel = kernel
+        self.cutoff = cutoff
+        self.norm_in = norm_in
+        self.norm_out = norm_out
+        self.seed = seed
+        self.normalize = normalize
+        self.n_epochs = n_epochs
+        self.shuffle = shuffle
+        self.random_state = random_state
+
+
+class _MemoryRegressor(_IncrementalRegressor):
+    """What the memory-based estimators share: ``fit`` stores the data once and selects the
+    bandwidth; ``partial_fit`` stores a chunk and selects it again over everything stored.
+    The metric is scaled by the stored data's standard deviations in the core, so no
+    ``normalize`` is needed."""
+
+    def fit(self, X: Any, y: Any) -> "_MemoryRegressor":
+        """Stores ``X`` (n_samples, n_features) -> ``y`` (n_samples,) or (n_samples,
+        n_outputs) from scratch, then selects the bandwidth. Returns ``self``."""
+        X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+        Y = self._as_2d(np.asarray(y, dtype=np.float64))
+        model = self._new_model(X, Y)
+        model.update(X, Y)
+        self._finish(model)
+        self.model_ = model
+        self.n_outputs_ = Y.shape[1]
+        self._y_1d = y.ndim == 1
+        return self
+
+    def predict(self, X: Any) -> Any:  # type: ignore[override]
+        """Predictions for ``X``, of shape (n_samples,) when fitted on 1-D ``y``, else
+        (n_samples, n_outputs). These learners give no confidence (no ``return_std``)."""
+        check_is_fitted(self, "model_")
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        y = self.model_.predict(X)
+        return y.ravel() if self._y_1d else y
+
+
+class LWRRegressor(_MemoryRegressor):
+    """Locally weighted regression as a scikit-learn regressor.
+
+    The parameters have the names, defaults and validation of the Rust ``LwrParams``
+    (``None`` keeps the Rust default, e.g. the ``h_grid`` of the leave-one-out search);
+    invalid values raise ``ValueError`` in ``fit``.
+
+    Attributes
+    ----------
+    model_ : lwl.LWR
+        The fitted low-level model (``model_.h_selected``, ``model_.bandwidth_search()``).
+    n_features_in_ : int
+    n_outputs_ : int
+    """
+
+    _model_class = LWR
+
+    def __init__(
+        self,
+        h: float = 1.0,
+        kernel: str = "gaussian",
+        cutoff: float = 1e-4,
+        ridge: float = 1.0,
+        h_grid: Optional[Sequence[float]] = None,
+        loo: bool = True,
+        loo_points: int = 2000,
+        loo_block: int = 0,
+        loo_descent: int = 0,
+        index: str = "auto",
+        seed: int = 0,
+        norm_in: Optional[Sequence[float]] = None,
+        norm_out: Optional[Sequence[float]] = None,
+    ) -> None:
+        self.h = h
+        self.kernel = kernel
+        self.cutoff = cutoff
+        self.ridge = ridge
+        self.h_grid = h_grid
+        self.loo = loo
+        self.loo_points = loo_points
+        self.loo_block = loo_block
+        self.loo_descent = loo_descent
+        self.index = index
+        self.seed = seed
+        self.norm_in = norm_in
+        self.norm_out = norm_out
+
+
+class LWPLSRegressor(_MemoryRegressor):
+    """Locally weighted partial least squares as a scikit-learn regressor.
+
+    The parameters of :class:`LWRRegressor` plus ``phi`` (ratio of the projection stop
+    rule) and ``n_projections`` (a fixed count; 0: the stop rule), as in the Rust
+    ``LwplsParams``.
+
+    Attributes
+    ----------
+    model_ : lwl.LWPLS
+        The fitted low-level model.
+    n_features_in_ : int
+    n_outputs_ : int
+    """
+
+    _model_class = LWPLS
+
+    def __init__(
+        self,
+        h: float = 1.0,
+        kernel: str = "gaussian",
+        cutoff: float = 1e-4,
+        ridge: float = 1.0,
+        h_grid: Optional[Sequence[float]] = None,
+        loo: bool = True,
+        loo_points: int = 2000,
+        loo_block: int = 0,
+        loo_descent: int = 0,
+        index: str = "auto",
+        seed: int = 0,
+        norm_in: Optional[Sequence[float]] = None,
+        norm_out: Optional[Sequence[float]] = None,
+        phi: float = 0.5,
+        n_projections: int = 0,
+    ) -> None:
+        self.h = h
+        self.kernel = kernel
+        self.cutoff = cutoff
+        self.ridge = ridge
+        self.h_grid = h_grid
+        self.loo = loo
+        self.loo_points = loo_points
+        self.loo_block = loo_block
+        self.loo_descent = loo_descent
+        self.index = index
+        self.seed = seed
+        self.norm_in = norm_in
+        self.norm_out = norm_out
+        self.phi = phi
+        self.n_projections = n_projections

@@ -1,0 +1,171 @@
+//! `lwl.RFWR`: the Rust [`lwl::Rfwr`] (Receptive Field Weighted Regression).
+
+use crate::arrays::to_numpy;
+use crate::learner::PyLearner;
+use crate::params::ParamValue;
+use lwl::rfwr::Prediction;
+use lwl::{Kernel, Rfwr, RfwrParams};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A list parameter as Python shows it: one value stays a number.
+fn list_or_scalar(v: &[f64]) -> ParamValue {
+    match v {
+        [one] => ParamValue::Float(*one),
+        _ => ParamValue::List(v.to_vec()),
+    }
+}
+
+pub(crate) fn kernel_name(k: Kernel) -> &'static str {
+    match k {
+        Kernel::Gaussian => "gaussian",
+        Kernel::BiSquare => "bisquare",
+    }
+}
+
+impl PyLearner for Rfwr {
+    type Params = RfwrParams;
+    type Scratch = Prediction;
+    const KIND: &'static str = "rfwr";
+    const DETAILED: bool = true;
+
+    fn default_params(n_in: usize, n_out: usize) -> RfwrParams {
+        RfwrParams::new(n_in, n_out)
+    }
+
+    fn build(params: RfwrParams) -> lwl::Result<Self> {
+        params.build()
+    }
+
+    fn n_in(&self) -> usize {
+        Rfwr::n_in(self)
+    }
+
+    fn n_out(&self) -> usize {
+        Rfwr::n_out(self)
+    }
+
+    fn param_items(&self) -> Vec<(&'static str, ParamValue)> {
+        use ParamValue::{Bool, Float, Int, List, Text};
+        let p = self.params();
+        let init_d = if p.init_d.len() == p.n_in * p.n_in && p.n_in > 1 {
+            ParamValue::Matrix(p.init_d.clone(), p.n_in)
+        } else {
+            list_or_scalar(&p.init_d)
+        };
+        vec![
+            ("n_in", Int(p.n_in)),
+            ("n_out", Int(p.n_out)),
+            ("init_d", init_d),
+            ("init_alpha", Float(p.init_alpha)),
+            ("penalty", Float(p.penalty)),
+            ("w_gen", Float(p.w_gen)),
+            ("w_prune", Float(p.w_prune)),
+            ("init_lambda", Float(p.init_lambda)),
+            ("final_lambda", Float(p.final_lambda)),
+            ("tau_lambda", Float(p.tau_lambda)),
+            ("diag_only", Bool(p.diag_only)),
+            ("meta", Bool(p.meta)),
+            ("meta_rate", Float(p.meta_rate)),
+            ("init_ridge", list_or_scalar(&p.init_ridge)),
+            ("bias_ridge", Float(p.bias_ridge)),
+            ("ridge_rate", Float(p.ridge_rate)),
+            ("update_d", Bool(p.update_d)),
+            ("update_ridge", Bool(p.update_ridge)),
+            ("outlier_phi", Float(p.outlier_phi)),
+            ("min_samples", Float(p.min_samples)),
+            ("max_growth", Float(p.max_growth)),
+            ("kernel", Text(kernel_name(p.kernel).into())),
+            ("cutoff", Float(p.cutoff)),
+            ("norm_in", List(p.norm_in.clone())),
+            ("norm_out", List(p.norm_out.clone())),
+            ("seed", Int(p.seed as usize)),
+        ]
+    }
+
+    fn learn(&mut self, x: &[f64], y: &[f64], y_pred: &mut [f64]) -> lwl::Result<()> {
+        self.update(x, y, y_pred)
+    }
+
+    fn predict(&self, x: &[f64], y: &mut [f64]) -> lwl::Result<()> {
+        Rfwr::predict(self, x, y)
+    }
+
+    fn scratch(&self) -> Prediction {
+        Prediction::new(Rfwr::n_in(self), Rfwr::n_out(self))
+    }
+
+    fn predict_detailed(
+        &self,
+        x: &[f64],
+        s: &mut Prediction,
+        y: &mut [f64],
+        conf: &mut [f64],
+        jac: &mut [f64],
+    ) -> lwl::Result<()> {
+        self.predict_full(x, s)?;
+        y.copy_from_slice(&s.y);
+        conf.copy_from_slice(&s.confidence);
+        jac.copy_from_slice(&s.jacobian);
+        Ok(())
+    }
+
+    fn check_loaded(&self) -> lwl::Result<()> {
+        self.params().check()
+    }
+}
+
+crate::learner_class! {
+    /// Receptive Field Weighted Regression (Schaal & Atkeson 1998), incremental.
+    ///
+    /// ``RFWR(n_in, n_out, **params)`` with the parameters of the Rust ``RfwrParams`` by their
+    /// documented names (``init_d``, ``init_alpha``, ``penalty``, ``w_gen``, ``init_ridge``,
+    /// ``norm_in``, ...), checked by the Rust code. Learn with ``update``; ``predict`` gives
+    /// a confidence and the exact Jacobian.
+    RFWR, "RFWR", Rfwr,
+    {
+        /// Number of samples learned.
+        #[getter]
+        fn n_updates(&self) -> u64 {
+            self.model.stats().updates
+        }
+
+        /// Number of receptive fields (shared by all outputs).
+        #[getter]
+        fn n_fields(&self) -> usize {
+            self.model.n_fields()
+        }
+
+        /// What the structural rules did: ``updates``, ``created``, ``pruned``,
+        /// ``reinitialised``, ``skipped``.
+        fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+            let s = self.model.stats();
+            let d = PyDict::new(py);
+            d.set_item("updates", s.updates)?;
+            d.set_item("created", s.created)?;
+            d.set_item("pruned", s.pruned)?;
+            d.set_item("reinitialised", s.reinitialised)?;
+            d.set_item("skipped", s.skipped)?;
+            Ok(d)
+        }
+
+        /// Centres of the receptive fields, shape (n_fields, n_in), in normalised input units.
+        fn centers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+            let n = self.model.n_in();
+            let data: Vec<f64> =
+                self.model.fields().iter().flat_map(|f| f.c.iter().copied()).collect();
+            to_numpy(py, data, &[self.model.n_fields(), n])
+        }
+
+        /// Receptive fields and samples learned, as text.
+        fn __repr__(&self) -> String {
+            format!(
+                "RFWR(n_in={}, n_out={}, n_updates={}, n_fields={})",
+                self.model.n_in(),
+                self.model.n_out(),
+                self.model.stats().updates,
+                self.model.n_fields()
+            )
+        }
+    }
+}
