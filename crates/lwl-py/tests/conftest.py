@@ -28,3 +28,34 @@ def grid():
     g = np.linspace(-1, 1, 21)
     x = np.array([[a, b] for a in g for b in g])
     return x, cross(x)
+
+
+# Every low-level class, with parameters that learn the cross function, and whether it
+# gives a confidence (and Jacobian) and computes a prediction while learning.
+LEARNERS = {
+    "LWPR": dict(params=dict(init_d=50, w_gen=0.2), detailed=True, memory=False),
+    "RFWR": dict(params=dict(init_d=50, penalty=1e-7), detailed=True, memory=False),
+    "LWR": dict(params=dict(loo_points=300, h_grid=[16.0, 32.0, 64.0, 128.0, 256.0]),
+                detailed=False, memory=True),
+    "LWPLS": dict(params=dict(n_projections=2, loo_points=300, h_grid=[16.0, 32.0, 64.0, 128.0]),
+                  detailed=False, memory=True),
+}
+
+
+def make(name, n_in=2, n_out=1, **params):
+    import lwl
+
+    return getattr(lwl, name)(n_in, n_out, **{**LEARNERS[name]["params"], **params})
+
+
+def train(model, x, y):
+    """Learns and, for the memory-based learners, selects the bandwidth."""
+    model.update(x, y)
+    if hasattr(model, "finish_training"):
+        model.finish_training()
+    return model
+
+
+@pytest.fixture(params=list(LEARNERS))
+def learner_name(request):
+    return request.param
