@@ -320,6 +320,16 @@ class _MemoryRegressor(_IncrementalRegressor):
         self._y_1d = y.ndim == 1
         return self
 
+    def _finish(self, model: Any) -> None:  # type: ignore[override]
+        # The core's own error says "stored samples"; scikit-learn's convention names
+        # n_samples.
+        if model.loo and model.n_samples < 2:
+            raise ValueError(
+                f"{type(self).__name__} with loo=True needs at least 2 samples to select "
+                f"the bandwidth, got n_samples={model.n_samples}"
+            )
+        model.finish_training()
+
     def predict(self, X: Any) -> Any:  # type: ignore[override]
         """Predictions for ``X``, of shape (n_samples,) when fitted on 1-D ``y``, else
         (n_samples, n_outputs). These learners give no confidence (no ``return_std``)."""
