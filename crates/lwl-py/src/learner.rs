@@ -1,8 +1,8 @@
 //! What the binding needs from a Rust model, and the generic `update` / `predict` / pickling
 //! code every Python class shares.
 //!
-//! Adding a learner (RFWR, LWR, LWPLS) takes: `impl PyLearner for lwl::Rfwr` in its own file
-//! (like `lwpr.rs`), one `learner_class! { RFWR, "RFWR", lwl::Rfwr, { views } }`, one
+//! Adding a learner takes: `impl PyLearner for lwl::Rfwr` in its own file
+//! (like `lwpr.rs`, `rfwr.rs`), one `learner_class! { RFWR, "RFWR", lwl::Rfwr, { views } }`, one
 //! `m.add_class` line in `lib.rs`, the name in `python/lwl/__init__.py` and `_lwl.pyi`, and a
 //! `RFWRRegressor(_IncrementalRegressor)` in `python/lwl/sklearn.py` whose `__init__` lists
 //! the parameters. Memory-based learners expose `finish_training` (bandwidth selection) in
@@ -148,7 +148,8 @@ fn check_update_shapes(n_in: usize, n_out: usize, x: &Rows<'_>, y: &Rows<'_>) ->
 }
 
 /// `update(x, y)`: one sample (1-D `x`) or a batch (2-D `x`). Everything is checked before the
-/// first sample is learned, so bad input leaves the model unchanged. The interpreter is
+/// first sample is learned, so bad input leaves the model unchanged (and the memory-based
+/// learners store a batch all or nothing, so even an error of the core does). The interpreter is
 /// released while learning. Returns the prediction the Rust update computes for each sample
 /// (`y_pred` of `Lwpr::update`), in the shape of `y`.
 pub fn update<'py, M: PyLearner>(
@@ -332,8 +333,9 @@ macro_rules! learner_class {
             /// Learns one sample (1-D `x` of length n_in, `y` of length n_out) or a batch
             /// (2-D `x` of shape (N, n_in), `y` of shape (N, n_out), or (N,) when n_out is
             /// 1), in row order. Returns the prediction the Rust update computes for each
-            /// sample (see the Rust `update`), in the shape of `y`. Bad input raises
-            /// ValueError and leaves the model unchanged.
+            /// sample (see the Rust `update`), in the shape of `y`; None for the memory-based
+            /// learners, which only store samples. Bad input raises ValueError and leaves the
+            /// model unchanged.
             fn update<'py>(
                 &mut self,
                 py: pyo3::Python<'py>,

@@ -290,6 +290,11 @@ impl<L: MemoryLearner> PyLearner for Memorised<L> {
     }
 
     fn learn_batch(&mut self, xs: &[f64], ys: &[f64], _out: &mut [f64]) -> lwl::Result<()> {
+        // One sample is stored all or nothing by `learn` itself; `store_batch` copies the
+        // model to be atomic, which a loop of single-sample updates should not pay.
+        if xs.len() == self.model.n_in() {
+            return self.model.learn(xs, ys);
+        }
         self.model.store_batch(xs, ys)
     }
 
