@@ -241,3 +241,17 @@ def test_concurrent_predictions_equal_serial(trained, learner_name, grid):
         t.join()
     assert not errors, errors
     assert len(done) == 4
+
+
+def test_batch_update_equals_sample_by_sample(learner_name, cross_train):
+    x, y = cross_train
+    a, b = make(learner_name), make(learner_name)
+    batch = a.update(x[:300], y[:300])
+    single = [b.update(x[i], y[i : i + 1]) for i in range(300)]
+    assert a == b
+    if batch is not None:
+        np.testing.assert_array_equal(batch, np.concatenate(single))
+    if hasattr(a, "finish_training"):
+        a.finish_training()
+        b.finish_training()
+        assert a == b
