@@ -19,7 +19,7 @@ use std::time::Instant;
 /// Arguments of `lwl fit`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct FitArgs {
-    /// Learner: lwpr.
+    /// Learner: lwpr, rfwr, lwr or lwpls.
     #[arg(long, default_value = "lwpr")]
     pub algo: String,
     /// Training CSV file (with a header).

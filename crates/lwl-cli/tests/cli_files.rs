@@ -408,3 +408,96 @@ fn ctrl_c_during_fit_writes_nothing() {
     assert!(!p("m.lwl").exists());
     assert!(temp_files(d.path()).is_empty());
 }
+
+#[test]
+fn rfwr_lwr_and_lwpls_fit_predict_update_and_inspect() {
+    let d = dir();
+    let p = |n: &str| d.path().join(n);
+    write_cross(&p("train.csv"), 1200, 0);
+    write_cross(&p("more.csv"), 300, 5000);
+    std::fs::write(p("query.csv"), "b,a\n0.0,0.0\n0.5,-0.5\n-0.2,0.9\n").unwrap();
+    let (train, query) = (p("train.csv"), p("query.csv"));
+    for (algo, sets, conf) in [
+        ("rfwr", vec!["--set", "init_d=25", "--epochs", "2"], true),
+        ("lwr", vec!["--set", "loo_points=300"], false),
+        ("lwpls", vec!["--set", "loo_points=300"], false),
+    ] {
+        let model = p(&format!("{algo}.lwl"));
+        let mut args = vec![
+            "fit",
+            "--algo",
+            algo,
+            "--data",
+            s(&train),
+            "--targets",
+            "y",
+            "--inputs",
+            "a,b",
+            "--out",
+            s(&model),
+        ];
+        args.extend(&sets);
+        ok(&args);
+        let out_csv = p(&format!("{algo}.csv"));
+        let mut pred = vec![
+            "predict",
+            "--model",
+            s(&model),
+            "--data",
+            s(&query),
+            "--jacobian",
+            "--out",
+            s(&out_csv),
+        ];
+        if conf {
+            pred.push("--confidence");
+        }
+        ok(&pred);
+        let (header, rows) = read_csv(&out_csv);
+        let want: &[&str] =
+            if conf { &["y", "y_conf", "dy_da", "dy_db"] } else { &["y", "dy_da", "dy_db"] };
+        assert_eq!(header, want, "{algo}");
+        assert!((rows[0][0] - 1.25).abs() < 0.3, "{algo}: prediction at the origin {}", rows[0][0]);
+        if conf {
+            assert!(rows.iter().all(|r| r[1] > 0.0), "{algo}: confidences are positive");
+        } else {
+            let e = fails(&[
+                "predict",
+                "--model",
+                s(&model),
+                "--data",
+                s(&p("query.csv")),
+                "--confidence",
+            ]);
+            assert!(e.contains("no confidence"), "{algo}: {e}");
+        }
+        // The JSON encoding predicts the same numbers.
+        let json = p(&format!("{algo}.json"));
+        ok(&["convert", s(&model), s(&json)]);
+        let out_json = p(&format!("{algo}_j.csv"));
+        let mut pred_j = pred.clone();
+        pred_j[2] = s(&json);
+        pred_j[7] = s(&out_json);
+        ok(&pred_j);
+        assert_eq!(std::fs::read(&out_csv).unwrap(), std::fs::read(&out_json).unwrap(), "{algo}");
+
+        let before = std::fs::read(&model).unwrap();
+        ok(&["update", "--model", s(&model), "--data", s(&p("more.csv"))]);
+        assert_ne!(std::fs::read(&model).unwrap(), before, "{algo}: update wrote the model back");
+
+        let out = ok(&["inspect", s(&model), "--json"]);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["algorithm"], algo);
+        assert_eq!(v["inputs"], serde_json::json!(["a", "b"]));
+        if algo == "rfwr" {
+            assert_eq!(v["samples_learned"], 2 * 1200 + 300);
+            assert!(v["fields"].as_array().unwrap().len() > 3, "{v}");
+        } else {
+            assert_eq!(v["samples_learned"], 1500);
+            assert_eq!(v["diagnostics"]["stored"], 1500.0);
+            assert!(v["diagnostics"]["h"].as_f64().unwrap() > 0.0);
+        }
+        let text = String::from_utf8(ok(&["inspect", s(&model)]).stdout).unwrap();
+        assert!(text.contains(&format!("{algo} model")), "{text}");
+    }
+}

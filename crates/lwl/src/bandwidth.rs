@@ -30,7 +30,7 @@ use rayon::prelude::*;
 pub const PATIENCE: usize = 3;
 
 /// The outcome of a leave-one-out search.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BandwidthSearch {
     /// The candidates, in the order given.
     pub grid: Vec<f64>,

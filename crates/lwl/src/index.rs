@@ -117,8 +117,19 @@ impl SpatialIndex {
     /// empty, the dimension exceeds [`MAX_TREE_DIM`], there are more rows than the tree's
     /// item type holds, or the tree cannot be built; the caller then scans by brute force.
     pub fn build(memory: &Memory, inputs: &[usize], scale: &[f64]) -> Option<SpatialIndex> {
+        Self::build_prefix(memory, inputs, scale, memory.len())
+    }
+
+    /// Like [`SpatialIndex::build`], over the first `n` rows only (the later ones are
+    /// scanned by brute force): how a loaded model restores the index it was saved with.
+    pub(crate) fn build_prefix(
+        memory: &Memory,
+        inputs: &[usize],
+        scale: &[f64],
+        n: usize,
+    ) -> Option<SpatialIndex> {
         let dim = inputs.len();
-        let n = memory.len();
+        let n = n.min(memory.len());
         if n == 0 || dim == 0 || dim > MAX_TREE_DIM || n >= u32::MAX as usize {
             return None;
         }

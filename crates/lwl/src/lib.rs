@@ -25,6 +25,7 @@ pub mod lwpls;
 pub mod lwpr;
 pub mod lwr;
 pub mod memory;
+mod memory_check;
 pub mod metric;
 pub mod metrics;
 pub mod norm;

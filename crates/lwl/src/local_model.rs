@@ -140,15 +140,15 @@ thread_local! {
 /// A memory plus metric, index and selected bandwidth: the state of LWR and LWPLS.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalModel {
-    params: LocalParams,
-    memory: Memory,
-    col_norm: Vec<f64>,
-    columns: Columns,
+    pub(crate) params: LocalParams,
+    pub(crate) memory: Memory,
+    pub(crate) col_norm: Vec<f64>,
+    pub(crate) columns: Columns,
     // `1/σ` of every stored column, frozen by `finish_training`; live statistics before.
-    scale: Option<Vec<f64>>,
-    index: Option<SpatialIndex>,
-    h: f64,
-    search: Option<BandwidthSearch>,
+    pub(crate) scale: Option<Vec<f64>>,
+    pub(crate) index: Option<SpatialIndex>,
+    pub(crate) h: f64,
+    pub(crate) search: Option<BandwidthSearch>,
 }
 
 impl LocalModel {

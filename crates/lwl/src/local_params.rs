@@ -3,9 +3,10 @@
 use crate::error::{Error, Result};
 use crate::kernel::Kernel;
 use crate::learner::parse;
+use serde::{Deserialize, Serialize};
 
 /// How neighbours are found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum IndexMode {
     /// A k-d tree when the input dimension is at most 8 (where it wins), else brute force.
     #[default]
@@ -68,7 +69,7 @@ pub fn default_h_grid() -> Vec<f64> {
 /// assert!(p.check().is_ok());
 /// assert!(LocalParams::new(2, 1).h(-1.0).check().is_err());
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LocalParams {
     /// Input dimension.
     pub n_in: usize,

@@ -37,7 +37,7 @@ use crate::projection::{Method, Stop, fit_ridge};
 /// m.predict(&[0.45, 0.5], &mut y).unwrap();
 /// assert!((y[0] - 0.85).abs() < 1e-9);
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LwplsParams {
     /// The shared parameters.
     pub local: LocalParams,
@@ -193,8 +193,8 @@ impl LocalFit for LwplsFit {
 /// A locally weighted PLS model over a growing memory of samples.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lwpls {
-    model: LocalModel,
-    fit: LwplsFit,
+    pub(crate) model: LocalModel,
+    pub(crate) fit: LwplsFit,
 }
 
 impl Lwpls {

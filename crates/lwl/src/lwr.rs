@@ -53,7 +53,7 @@ use std::cell::RefCell;
 /// m.predict(&[2.05], &mut y).unwrap();
 /// assert!((y[0] - 5.1).abs() < 1e-6);
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LwrParams {
     /// The shared parameters.
     pub local: LocalParams,
@@ -111,7 +111,7 @@ impl ParamText for LwrParams {
 /// the running `σ` of the stored data and brute force.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lwr {
-    model: LocalModel,
+    pub(crate) model: LocalModel,
 }
 
 /// The LWR local fit.

@@ -183,6 +183,36 @@ impl Memory {
         Ok(())
     }
 
+    /// A memory holding `rows` (row-major `[x; y]`), as a loaded file gives them. The
+    /// running statistics are recomputed by replaying the rows in storage order, which
+    /// gives bit for bit what storing them one by one gave. Errors on a ragged or
+    /// non-finite array.
+    pub(crate) fn from_rows(n_in: usize, n_out: usize, rows: Vec<f64>) -> Result<Memory> {
+        let mut m = Memory::new(n_in, n_out);
+        let c = m.n_cols();
+        if c == 0 || rows.len() % c != 0 {
+            return Err(Error::Format {
+                reason: format!("{} stored values are not rows of {c} columns", rows.len()),
+            });
+        }
+        if let Some(i) = rows.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Format {
+                reason: format!("stored sample {}, column {} is not finite", i / c, i % c),
+            });
+        }
+        m.rows = rows;
+        for r in 0..m.len() {
+            let n = (r + 1) as f64;
+            for j in 0..c {
+                let v = m.rows[r * c + j];
+                let d = v - m.mean[j];
+                m.mean[j] += d / n;
+                m.m2[j] += d * (v - m.mean[j]);
+            }
+        }
+        Ok(m)
+    }
+
     fn push_unchecked(&mut self, x: &[f64], y: &[f64]) {
         self.rows.extend_from_slice(x);
         self.rows.extend_from_slice(y);

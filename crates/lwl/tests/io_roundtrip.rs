@@ -243,7 +243,7 @@ fn damaged_json_files_are_rejected() {
     for (from, to, expect) in [
         ("\"lwl-model\"", "\"lwl-modem\"", "magic"),
         ("\"format_version\":1", "\"format_version\":2", "version"),
-        ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"rfwr\"", "unknown algorithm"),
+        ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"lwpq\"", "unknown algorithm"),
         ("\"w_gen\":0.2", "\"w_gen\":1.2", "w_gen"),
         ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\"]", "names"),
         ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\",\"a\"]", "twice"),
@@ -299,4 +299,270 @@ fn write_fuzz_corpus() {
     let f = file_of(model);
     std::fs::write(dir.join("small.json"), f.to_bytes(Encoding::Json).unwrap()).unwrap();
     std::fs::write(dir.join("small.lwl"), f.to_bytes(Encoding::Binary).unwrap()).unwrap();
+}
+
+// ---- RFWR, LWR and LWPLS ----
+
+use lwl::rfwr::Prediction as RfwrPrediction;
+use lwl::{LwplsParams, LwrParams, RfwrParams};
+
+/// Learns samples `from..from + n` through the common interface (memory learners then
+/// freeze their metric and select `h`); returns RFWR's online predictions.
+fn teach(model: &mut Model, from: usize, n: usize, finish: bool) -> Vec<u64> {
+    let mut out = Vec::new();
+    for i in from..from + n {
+        let (x, y) = sample(i);
+        if let Model::Rfwr(m) = model {
+            let mut yp = [0.0; 2];
+            m.update(&x, &y, &mut yp).unwrap();
+            out.extend(yp.map(f64::to_bits));
+        } else {
+            model.learner_mut().learn(&x, &y).unwrap();
+        }
+    }
+    if finish {
+        model.learner_mut().finish_training().unwrap();
+    }
+    out
+}
+
+/// Each configuration: a trained model, and whether `finish_training` belongs to its
+/// learning (the memory learners).
+fn other_configs() -> Vec<(&'static str, Model, bool)> {
+    let rfwr = RfwrParams::new(2, 2).init_d(25.0).seed(7);
+    let lwr = LwrParams::new(2, 2).loo_points(150).seed(3);
+    let lwpls = LwplsParams::new(2, 2).loo_points(150);
+    let mut out = vec![
+        ("rfwr_diag", Model::Rfwr(rfwr.clone().build().unwrap()), false),
+        ("rfwr_full", Model::Rfwr(rfwr.clone().diag_only(false).build().unwrap()), false),
+        (
+            "rfwr_ridge_meta",
+            Model::Rfwr(
+                rfwr.clone().update_ridge(true).init_ridge(0.1).meta(true).build().unwrap(),
+            ),
+            false,
+        ),
+        (
+            "rfwr_normalised",
+            Model::Rfwr(rfwr.norm_in(vec![0.5, 2.0]).norm_out(vec![3.0, 0.25]).build().unwrap()),
+            false,
+        ),
+        ("lwr", Model::Lwr(lwr.clone().build().unwrap()), true),
+        ("lwr_descent", Model::Lwr(lwr.clone().loo_descent(2).build().unwrap()), true),
+        (
+            "lwr_brute_ridge0",
+            Model::Lwr(
+                lwr.clone().index(lwl::local_params::IndexMode::Brute).ridge(0.0).build().unwrap(),
+            ),
+            true,
+        ),
+        ("lwr_unfinished", Model::Lwr(lwr.build().unwrap()), false),
+        ("lwpls", Model::Lwpls(lwpls.clone().build().unwrap()), true),
+        (
+            "lwpls_fixed",
+            Model::Lwpls(lwpls.n_projections(1).norm_out(vec![2.0, 0.5]).build().unwrap()),
+            true,
+        ),
+    ];
+    for (name, model, finish) in &mut out {
+        let n = if name.starts_with("rfwr") { 2500 } else { 400 };
+        teach(model, 0, n, *finish);
+        // A few samples after finishing: a brute-force tail after the k-d tree.
+        teach(model, n, 30, false);
+        if let Model::Rfwr(m) = model {
+            assert!(m.n_fields() > 3, "{name}: too few fields to be a test");
+        }
+    }
+    out
+}
+
+fn other_file(model: Model) -> ModelFile {
+    ModelFile {
+        meta: Meta {
+            input_names: vec!["a".into(), "b".into()],
+            output_names: vec!["p".into(), "q".into()],
+        },
+        model,
+    }
+}
+
+/// Every kind of prediction the learner offers, as bits.
+fn predictions(model: &Model, x: &[f64; 2]) -> Vec<u64> {
+    let mut out = Vec::new();
+    let mut y = [0.0; 2];
+    model.learner().predict(x, &mut y).unwrap();
+    out.extend(y.map(f64::to_bits));
+    match model {
+        Model::Rfwr(m) => {
+            let mut p = RfwrPrediction::new(2, 2);
+            m.predict_full(x, &mut p).unwrap();
+            for v in [&p.y, &p.confidence, &p.slope, &p.jacobian] {
+                out.extend(v.iter().map(|a| a.to_bits()));
+            }
+        }
+        Model::Lwr(m) => {
+            let mut slope = [0.0; 4];
+            m.predict_full(x, &mut y, &mut slope).unwrap();
+            out.extend(y.iter().chain(&slope).map(|a| a.to_bits()));
+        }
+        Model::Lwpls(m) => {
+            let mut slope = [0.0; 4];
+            m.predict_full(x, &mut y, &mut slope).unwrap();
+            out.extend(y.iter().chain(&slope).map(|a| a.to_bits()));
+        }
+        _ => unreachable!("LWPR is tested above"),
+    }
+    out
+}
+
+#[test]
+fn rfwr_lwr_lwpls_round_trip_bit_identically_and_keep_learning_identically() {
+    for (name, model, finish) in other_configs() {
+        let original = other_file(model);
+        for enc in [Encoding::Json, Encoding::Binary] {
+            let bytes = original.to_bytes(enc).unwrap();
+            let (mut back, _) = ModelFile::from_bytes(&bytes).unwrap();
+            assert_eq!(back, original, "{name} {enc:?}: state differs after the round trip");
+            assert_eq!(back.to_bytes(enc).unwrap(), bytes, "{name} {enc:?}: re-encoding differs");
+            for i in 0..150 {
+                let x = [(i % 15) as f64 / 7.0 - 1.05, (i / 15) as f64 / 4.5 - 1.05];
+                assert_eq!(
+                    predictions(&original.model, &x),
+                    predictions(&back.model, &x),
+                    "{name} {enc:?} at {x:?}"
+                );
+            }
+            let mut cont = original.clone();
+            let ya = teach(&mut cont.model, 5000, 300, finish);
+            let yb = teach(&mut back.model, 5000, 300, finish);
+            assert_eq!(ya, yb, "{name} {enc:?}: online predictions diverge");
+            assert_eq!(cont, back, "{name} {enc:?}: states diverge after 300 more samples");
+        }
+    }
+}
+
+/// A loaded (possibly damaged but accepted) model must survive use.
+fn exercise(mut f: ModelFile) {
+    let mut y = [0.0; 2];
+    for i in 0..20 {
+        let (x, t) = sample(9000 + i);
+        let _ = f.model.learner().predict(&x, &mut y);
+        predictions_lenient(&f.model, &x);
+        let _ = f.model.learner_mut().learn(&x, &t);
+    }
+    let _ = f.model.learner_mut().finish_training();
+    let _ = f.model.learner().predict(&[0.1, 0.2], &mut y);
+}
+
+fn predictions_lenient(model: &Model, x: &[f64; 2]) {
+    let mut y = [0.0; 2];
+    let mut slope = [0.0; 4];
+    match model {
+        Model::Rfwr(m) => {
+            let _ = m.predict_full(x, &mut RfwrPrediction::new(2, 2));
+        }
+        Model::Lwr(m) => {
+            let _ = m.predict_full(x, &mut y, &mut slope);
+        }
+        Model::Lwpls(m) => {
+            let _ = m.predict_full(x, &mut y, &mut slope);
+        }
+        _ => {}
+    }
+}
+
+fn small_others() -> Vec<(&'static str, ModelFile)> {
+    let mut rfwr =
+        Model::Rfwr(RfwrParams::new(2, 2).init_d(25.0).diag_only(false).build().unwrap());
+    teach(&mut rfwr, 0, 300, false);
+    let mut lwr = Model::Lwr(LwrParams::new(2, 2).loo_points(40).build().unwrap());
+    teach(&mut lwr, 0, 40, true);
+    teach(&mut lwr, 40, 3, false);
+    let mut lwpls = Model::Lwpls(LwplsParams::new(2, 2).loo_points(40).build().unwrap());
+    teach(&mut lwpls, 0, 40, true);
+    vec![("rfwr", other_file(rfwr)), ("lwr", other_file(lwr)), ("lwpls", other_file(lwpls))]
+}
+
+#[test]
+fn damaged_rfwr_lwr_lwpls_files_are_errors_or_usable_models() {
+    for (name, f) in small_others() {
+        let good = f.to_bytes(Encoding::Binary).unwrap();
+        let payload = &good[24..];
+        // Truncations: always an error.
+        for len in (0..payload.len()).filter(|i| *i < 600 || i % 7 == 0) {
+            assert!(ModelFile::from_bytes(&reseal(&payload[..len])).is_err(), "{name}: cut {len}");
+            assert!(ModelFile::from_bytes(&good[..24 + len]).is_err(), "{name}: raw cut {len}");
+        }
+        // Byte changes behind a fresh checksum: an error or a model that validates and can
+        // be used without panicking.
+        let mut accepted = 0;
+        let positions: Vec<usize> =
+            (0..payload.len()).filter(|i| *i < 600 || i % 11 == 0).collect();
+        for &i in &positions {
+            for delta in [1u8, 0x80, 0xff] {
+                let mut q = payload.to_vec();
+                q[i] = q[i].wrapping_add(delta);
+                if let Ok((f, _)) = ModelFile::from_bytes(&reseal(&q)) {
+                    accepted += 1;
+                    exercise(f);
+                }
+            }
+        }
+        assert!(accepted < 3 * positions.len(), "{name}: every change accepted");
+        // JSON: truncation is an error; a flipped bit is an error or a usable model.
+        let json = f.to_bytes(Encoding::Json).unwrap();
+        for cut in (0..json.len()).step_by(53) {
+            assert!(ModelFile::from_bytes(&json[..cut]).is_err(), "{name}: JSON cut {cut}");
+        }
+        for at in (0..json.len()).step_by(17) {
+            let mut b = json.clone();
+            b[at] ^= 1 << (at % 8);
+            if let Ok((f, _)) = ModelFile::from_bytes(&b) {
+                exercise(f);
+            }
+        }
+    }
+}
+
+#[test]
+fn damaged_rfwr_lwr_lwpls_json_names_what_is_wrong() {
+    for (name, f) in small_others() {
+        let json = String::from_utf8(f.to_bytes(Encoding::Json).unwrap()).unwrap();
+        let mut cases: Vec<(&str, &str, &str)> = vec![
+            // RFWR's norm_in may be one value: the memory budget refuses the dimension;
+            // the memory learners need one divisor per input.
+            (
+                "\"n_in\":2",
+                "\"n_in\":1000000000",
+                if name == "rfwr" { "memory" } else { "norm_in" },
+            ),
+            ("\"norm_out\":[1.0", "\"norm_out\":[-1.0", "norm_out"),
+        ];
+        match name {
+            "rfwr" => cases.extend([
+                ("\"lambda\":", "\"lambda\":-", "lambda"),
+                ("\"beta\":[", "\"beta\":[1.0,", "beta"),
+                ("\"c\":[", "\"c\":[1e999,", "out of range"),
+                ("\"w_gen\":", "\"w_gen\":7", "w_gen"),
+            ]),
+            _ => cases.extend([
+                ("\"rows\":[", "\"rows\":[1.0,", "columns"),
+                ("],\"h\":", "],\"h\":-", "h must be"),
+                ("\"scale\":[", "\"scale\":[1.0,", "scales"),
+                ("\"indexed\":", "\"indexed\":9", "index"),
+                ("\"cutoff\":", "\"cutoff\":3", "cutoff"),
+            ]),
+        }
+        for (from, to, expect) in cases {
+            assert!(json.contains(from), "{name} fixture lacks {from}");
+            let bad = json.replacen(from, to, 1);
+            let r = reason(bad.as_bytes());
+            assert!(r.contains(expect), "{name}: {from} -> {to}: {r}");
+        }
+    }
+}
+
+#[test]
+fn every_algorithm_is_storable() {
+    assert_eq!(lwl::io::ALGORITHMS, &["lwpr", "rfwr", "lwr", "lwpls"]);
 }

@@ -40,8 +40,12 @@ const HEADER_LEN: usize = 24;
 pub trait Persist: Sized {
     /// The name in the envelope's `algorithm` member.
     const ALGORITHM: &'static str;
-    /// The learner's parameter struct.
-    type Params: Serialize + DeserializeOwned;
+    /// The learner's parameter struct, for reading.
+    type Params: DeserializeOwned;
+    /// A borrowed view of the parameters, for writing (same encoding as `Params`).
+    type ParamsRef<'a>: Serialize
+    where
+        Self: 'a;
     /// A borrowed view of the learned state, for writing.
     type StateRef<'a>: Serialize
     where
@@ -49,7 +53,7 @@ pub trait Persist: Sized {
     /// The owned learned state, for reading (same encoding as `StateRef`).
     type State: DeserializeOwned;
     /// The parameters.
-    fn params(&self) -> &Self::Params;
+    fn params(&self) -> Self::ParamsRef<'_>;
     /// The learned state.
     fn state(&self) -> Self::StateRef<'_>;
     /// Rebuilds and fully validates a model; `file_len` is the size of the file it came
@@ -67,7 +71,7 @@ struct JsonOut<'a, P, S> {
     format_version: u32,
     algorithm: &'a str,
     meta: &'a Meta,
-    params: &'a P,
+    params: P,
     state: S,
 }
 
@@ -131,7 +135,7 @@ fn check_version(v: u32) -> Result<()> {
 pub(crate) fn to_binary<T: Persist>(meta: &Meta, model: &T) -> Result<Vec<u8>> {
     let enc = |e: postcard::Error| format(format!("cannot encode: {e}"));
     let mut payload = postcard::to_allocvec(&(T::ALGORITHM, meta)).map_err(enc)?;
-    payload.extend(postcard::to_allocvec(model.params()).map_err(enc)?);
+    payload.extend(postcard::to_allocvec(&model.params()).map_err(enc)?);
     payload.extend(postcard::to_allocvec(&model.state()).map_err(enc)?);
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.extend_from_slice(BINARY_MAGIC);

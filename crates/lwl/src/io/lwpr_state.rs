@@ -58,6 +58,7 @@ pub(crate) fn check_dimensions(p: &LwprParams, file_len: usize) -> Result<()> {
 impl Persist for Lwpr {
     const ALGORITHM: &'static str = "lwpr";
     type Params = LwprParams;
+    type ParamsRef<'a> = &'a LwprParams;
     type StateRef<'a> = LwprStateRef<'a>;
     type State = LwprState;
 

@@ -23,15 +23,19 @@ mod envelope;
 mod lwpr_c;
 mod lwpr_state;
 mod lwpr_xml;
+mod memory_state;
+mod rfwr_state;
 
 pub use atomic::write_atomically;
 pub use envelope::{BINARY_MAGIC, FORMAT_VERSION, JSON_MAGIC, Persist};
 pub use lwpr_c::{LWPR_C_BINARY_MAGIC, LwprCModel, LwprCRf};
 pub use lwpr_state::{LwprState, LwprStateRef};
+pub use memory_state::{LwplsParamsRef, LwrParamsRef, MemoryState, MemoryStateRef};
+pub use rfwr_state::{RfwrState, RfwrStateRef};
 
-use crate::Lwpr;
 use crate::error::{Error, Result};
 use crate::learner::Learner;
+use crate::{Lwpls, Lwpr, Lwr, Rfwr};
 use envelope::format;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -86,12 +90,12 @@ impl Meta {
 pub enum Model {
     /// Locally weighted projection regression.
     Lwpr(Lwpr),
-    /// Receptive field weighted regression (not yet storable: saving it is an error).
-    Rfwr(crate::Rfwr),
-    /// Memory-based locally weighted regression (not yet storable).
-    Lwr(crate::Lwr),
-    /// Memory-based locally weighted PLS (not yet storable).
-    Lwpls(crate::Lwpls),
+    /// Receptive field weighted regression.
+    Rfwr(Rfwr),
+    /// Memory-based locally weighted regression.
+    Lwr(Lwr),
+    /// Memory-based locally weighted PLS.
+    Lwpls(Lwpls),
 }
 
 impl Model {
@@ -100,9 +104,9 @@ impl Model {
         match self {
             // each learner
             Model::Lwpr(_) => Lwpr::ALGORITHM,
-            Model::Rfwr(_) => "rfwr",
-            Model::Lwr(_) => "lwr",
-            Model::Lwpls(_) => "lwpls",
+            Model::Rfwr(_) => Rfwr::ALGORITHM,
+            Model::Lwr(_) => Lwr::ALGORITHM,
+            Model::Lwpls(_) => Lwpls::ALGORITHM,
         }
     }
 
@@ -143,7 +147,9 @@ impl Model {
         match self {
             // each learner
             Model::Lwpr(m) => envelope::to_json(meta, m),
-            other => Err(not_storable(other.algorithm())),
+            Model::Rfwr(m) => envelope::to_json(meta, m),
+            Model::Lwr(m) => envelope::to_json(meta, m),
+            Model::Lwpls(m) => envelope::to_json(meta, m),
         }
     }
 
@@ -151,7 +157,9 @@ impl Model {
         match self {
             // each learner
             Model::Lwpr(m) => envelope::to_binary(meta, m),
-            other => Err(not_storable(other.algorithm())),
+            Model::Rfwr(m) => envelope::to_binary(meta, m),
+            Model::Lwr(m) => envelope::to_binary(meta, m),
+            Model::Lwpls(m) => envelope::to_binary(meta, m),
         }
     }
 
@@ -159,6 +167,9 @@ impl Model {
         match algorithm {
             // each learner
             Lwpr::ALGORITHM => Ok(Model::Lwpr(envelope::from_json(bytes)?)),
+            Rfwr::ALGORITHM => Ok(Model::Rfwr(envelope::from_json(bytes)?)),
+            Lwr::ALGORITHM => Ok(Model::Lwr(envelope::from_json(bytes)?)),
+            Lwpls::ALGORITHM => Ok(Model::Lwpls(envelope::from_json(bytes)?)),
             other => Err(unknown_algorithm(other)),
         }
     }
@@ -167,20 +178,17 @@ impl Model {
         match algorithm {
             // each learner
             Lwpr::ALGORITHM => Ok(Model::Lwpr(envelope::from_binary(rest, file_len)?)),
+            Rfwr::ALGORITHM => Ok(Model::Rfwr(envelope::from_binary(rest, file_len)?)),
+            Lwr::ALGORITHM => Ok(Model::Lwr(envelope::from_binary(rest, file_len)?)),
+            Lwpls::ALGORITHM => Ok(Model::Lwpls(envelope::from_binary(rest, file_len)?)),
             other => Err(unknown_algorithm(other)),
         }
     }
 }
 
 /// Every algorithm name this build can load.
-pub const ALGORITHMS: &[&str] = &[Lwpr::ALGORITHM]; // each learner
-
-fn not_storable(name: &str) -> Error {
-    format(format!(
-        "{name} models cannot be saved by this build (storable: {})",
-        ALGORITHMS.join(", ")
-    ))
-}
+pub const ALGORITHMS: &[&str] =
+    &[Lwpr::ALGORITHM, Rfwr::ALGORITHM, Lwr::ALGORITHM, Lwpls::ALGORITHM]; // each learner
 
 fn unknown_algorithm(name: &str) -> Error {
     format(format!("unknown algorithm {name:?} (this build reads: {})", ALGORITHMS.join(", ")))

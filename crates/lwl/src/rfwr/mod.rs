@@ -24,6 +24,7 @@
 //! ```
 
 pub mod batch;
+mod check;
 pub mod field;
 pub mod metric;
 mod model;

@@ -45,14 +45,14 @@ pub struct RfwrStats {
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rfwr {
-    params: RfwrParams,
-    norm: Normalization,
-    default_metric: Metric,
-    ridge0: Vec<f64>,
-    min_samples: f64,
-    fields: Vec<Field>,
-    rng: Pcg64,
-    stats: RfwrStats,
+    pub(crate) params: RfwrParams,
+    pub(crate) norm: Normalization,
+    pub(crate) default_metric: Metric,
+    pub(crate) ridge0: Vec<f64>,
+    pub(crate) min_samples: f64,
+    pub(crate) fields: Vec<Field>,
+    pub(crate) rng: Pcg64,
+    pub(crate) stats: RfwrStats,
     #[serde(skip)]
     scratch: Scratch,
 }
