@@ -15,6 +15,10 @@ fuzz_target!(|data: &[u8]| {
         let l = file.model.learner();
         let x = vec![0.1; l.n_in()];
         let mut y = vec![0.0; l.n_out()];
-        l.predict(&x, &mut y).expect("a loaded model predicts");
+        match l.predict(&x, &mut y) {
+            // A memory-based learner may hold no samples yet.
+            Ok(()) | Err(lwl::Error::Empty(_)) => {}
+            Err(e) => panic!("a loaded model predicts: {e}"),
+        }
     }
 });

@@ -34,7 +34,8 @@ pub const PATIENCE: usize = 3;
 pub struct BandwidthSearch {
     /// The candidates, in the order given.
     pub grid: Vec<f64>,
-    /// Leave-one-out nMSE per candidate (`None`: not evaluated, past the early stop).
+    /// Leave-one-out nMSE per candidate (`None`: not evaluated, past the early stop, or not
+    /// finite).
     pub loo_nmse: Vec<Option<f64>>,
     /// The selected `h`.
     pub best_h: f64,
@@ -191,7 +192,7 @@ pub fn select<F: LocalFit>(model: &LocalModel, fit: &F) -> Result<BandwidthSearc
     for &g in &order {
         let h = p.h_grid[g];
         let (e, t) = loo_error(model, fit, &points, h);
-        loo_nmse[g] = Some(e);
+        loo_nmse[g] = e.is_finite().then_some(e);
         match &best {
             _ if !e.is_finite() => worse += 1,
             Some((_, be, _)) if e >= *be => {

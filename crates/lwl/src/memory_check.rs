@@ -133,6 +133,19 @@ fn check_search(s: &BandwidthSearch, n_in: usize) -> Result<()> {
         positive(&format!("bandwidth search candidate {k}"), h)?;
     }
     positive("bandwidth search best_h", s.best_h)?;
+    let stats = [
+        ("best_loo_nmse", s.best_loo_nmse),
+        ("mean_sum_w", s.mean_sum_w),
+        ("mean_neighbours", s.mean_neighbours),
+        ("mean_projections", s.mean_projections),
+    ];
+    let errors = s.loo_nmse.iter().flatten().map(|e| ("a leave-one-out error", *e));
+    let descent = s.descent.iter().map(|(_, e)| ("the descent's error", *e));
+    for (what, v) in stats.into_iter().chain(errors).chain(descent) {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad(format!("bandwidth search: {what} must be finite and >= 0, got {v}")));
+        }
+    }
     if let Some((factors, _)) = &s.descent {
         if factors.len() != n_in {
             return Err(bad(format!(
@@ -184,6 +197,8 @@ mod tests {
             Box::new(|m| m.model.search.as_mut().unwrap().grid.push(1.0)),
             Box::new(|m| m.model.search.as_mut().unwrap().best_h = 0.0),
             Box::new(|m| m.model.search.as_mut().unwrap().descent = Some((vec![1.0], 0.0))),
+            Box::new(|m| m.model.search.as_mut().unwrap().loo_nmse[0] = Some(f64::NAN)),
+            Box::new(|m| m.model.search.as_mut().unwrap().mean_sum_w = -1.0),
         ];
         for (i, corrupt) in corruptions.iter().enumerate() {
             let mut m = base.clone();

@@ -299,6 +299,12 @@ fn write_fuzz_corpus() {
     let f = file_of(model);
     std::fs::write(dir.join("small.json"), f.to_bytes(Encoding::Json).unwrap()).unwrap();
     std::fs::write(dir.join("small.lwl"), f.to_bytes(Encoding::Binary).unwrap()).unwrap();
+    for (name, f) in small_others() {
+        std::fs::write(dir.join(format!("seed-{name}.json")), f.to_bytes(Encoding::Json).unwrap())
+            .unwrap();
+        std::fs::write(dir.join(format!("seed-{name}.lwl")), f.to_bytes(Encoding::Binary).unwrap())
+            .unwrap();
+    }
 }
 
 // ---- RFWR, LWR and LWPLS ----
