@@ -361,25 +361,58 @@ fn draw_surface<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Surface) 
 }
 
 /// Writes the fields plot of output `j` of a 2-D model.
+/// A receptive field to draw: centre and metric (normalised input units), trustworthy.
+type FieldShape = (Vec<f64>, lwl::Metric, bool);
+
 pub fn plot_fields(file: &ModelFile, j: usize, grid: usize, out: &Path) -> Result<()> {
-    let Model::Lwpr(m) = &file.model else {
-        bail!("fields plots need an LWPR model, this is {}", file.model.algorithm());
+    // Each field as (centre, D, trustworthy) in normalised input units, for the learners
+    // that have receptive fields.
+    let (n_in, n_out, norm_in, kernel, fields): (
+        usize,
+        usize,
+        Vec<f64>,
+        lwl::Kernel,
+        Vec<FieldShape>,
+    ) = match &file.model {
+        Model::Lwpr(m) => {
+            let p = m.params();
+            let f = m
+                .fields(j)
+                .map(|f| (f.center().to_vec(), f.metric().clone(), f.trustworthy()))
+                .collect();
+            (p.n_in, p.n_out, p.norm_in.clone(), p.kernel, f)
+        }
+        Model::Rfwr(m) => {
+            let p = m.params();
+            // RFWR predicts with fields that have seen 2(n+1) effective samples.
+            let trust = 2.0 * (p.n_in + 1) as f64;
+            let f = m
+                .fields()
+                .iter()
+                .map(|f| (f.c.clone(), f.metric.clone(), f.n_data >= trust))
+                .collect();
+            (p.n_in, p.n_out, p.norm_in.clone(), p.kernel, f)
+        }
+        other => bail!(
+            "fields plots need a model with receptive fields (lwpr, rfwr), this is {}",
+            other.algorithm()
+        ),
     };
-    let p = m.params();
-    if p.n_in != 2 {
-        bail!("fields plots need a model with 2 inputs, this one has {}", p.n_in);
+    if n_in != 2 {
+        bail!("fields plots need a model with 2 inputs, this one has {n_in}");
     }
-    let s = &p.norm_in;
-    let q = p.kernel.q_limit(0.1);
-    let ellipses: Vec<Ellipse> = m
-        .fields(j)
-        .map(|f| {
-            let (mt, c) = (f.metric(), f.center());
+    // RFWR accepts a single divisor for every input.
+    let s: Vec<f64> =
+        (0..n_in).map(|i| norm_in.get(i).or(norm_in.first()).copied().unwrap_or(1.0)).collect();
+    let q = kernel.q_limit(0.1);
+    let ellipses: Vec<Ellipse> = fields
+        .iter()
+        .map(|(c, mt, trustworthy)| {
             let d = |a: usize, b: usize| mt.d_at(a, b) / (s[a] * s[b]);
             Ellipse {
                 c: [c[0] * s[0], c[1] * s[1]],
                 d: [d(0, 0), d(0, 1), d(1, 0), d(1, 1)],
-                trustworthy: f.trustworthy(),
+                trustworthy: *trustworthy,
             }
         })
         .collect();
@@ -400,12 +433,13 @@ pub fn plot_fields(file: &ModelFile, j: usize, grid: usize, out: &Path) -> Resul
     let (x, y) = (pad(x), pad(y));
     let grid = grid.clamp(10, 400);
     let mut values = vec![0.0; grid * grid];
-    let mut yv = vec![0.0; p.n_out];
+    let mut yv = vec![0.0; n_out];
+    let model = file.model.learner();
     for k in 0..grid * grid {
         let (i, jj) = (k % grid, k / grid);
         let px = x.0 + (i as f64 + 0.5) * (x.1 - x.0) / grid as f64;
         let py = y.0 + (jj as f64 + 0.5) * (y.1 - y.0) / grid as f64;
-        m.predict(&[px, py], &mut yv)?;
+        model.predict(&[px, py], &mut yv)?;
         values[k] = yv[j];
     }
     let out_name = &file.meta.output_names[j];
