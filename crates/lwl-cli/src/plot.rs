@@ -360,10 +360,10 @@ fn draw_surface<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Surface) 
     Ok(())
 }
 
-/// Writes the fields plot of output `j` of a 2-D model.
 /// A receptive field to draw: centre and metric (normalised input units), trustworthy.
 type FieldShape = (Vec<f64>, lwl::Metric, bool);
 
+/// Writes the fields plot of output `j` of a 2-D model (LWPR or RFWR).
 pub fn plot_fields(file: &ModelFile, j: usize, grid: usize, out: &Path) -> Result<()> {
     // Each field as (centre, D, trustworthy) in normalised input units, for the learners
     // that have receptive fields.
