@@ -21,6 +21,7 @@ fn lwl_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<rfwr::RFWR>()?;
     m.add_class::<memory::LWR>()?;
     m.add_class::<memory::LWPLS>()?;
+    m.add_function(wrap_pyfunction!(lwpr::import_lwpr_c, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

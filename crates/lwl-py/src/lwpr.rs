@@ -225,3 +225,29 @@ crate::learner_class! {
         }
     }
 }
+
+/// Imports a model saved by the LWPR C library (its binary or XML file; the kind is detected
+/// from the content) as an :class:`LWPR` that predicts what the reference predicts and can go
+/// on learning. Raises ``OSError`` when the file cannot be read and ``ValueError`` when it is
+/// not a valid LWPR C library file.
+#[pyfunction]
+pub fn import_lwpr_c(path: std::path::PathBuf) -> PyResult<LWPR> {
+    let bytes = std::fs::read(&path).map_err(|e| crate::errors::io_to_py(&path, &e))?;
+    let (file, kind) = lwl::io::ModelFile::from_bytes(&bytes).map_err(|e| match e {
+        // A file that is not (or not a valid) model file is bad data for this call.
+        lwl::Error::Format { reason } => {
+            pyo3::exceptions::PyValueError::new_err(format!("{}: {reason}", path.display()))
+        }
+        other => crate::errors::to_py(other),
+    })?;
+    match (kind, file.model) {
+        (
+            lwl::io::FileKind::LwprCBinary | lwl::io::FileKind::LwprCXml,
+            lwl::io::Model::Lwpr(model),
+        ) => Ok(LWPR { model }),
+        _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "{}: not an LWPR C library file (use LWPR.load for lwl's own files)",
+            path.display()
+        ))),
+    }
+}

@@ -7,7 +7,7 @@ from typing import Any, Literal, Sequence, Union, final, overload
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c"]
 
 __version__: str
 
@@ -324,3 +324,6 @@ class LWPLS(_Memory):
     def from_bytes(data: bytes) -> "LWPLS": ...
     @staticmethod
     def load(path: _Path) -> "LWPLS": ...
+
+def import_lwpr_c(path: _Path) -> LWPR:
+    """Imports a model saved by the LWPR C library (binary or XML) as an ``LWPR``."""
