@@ -6,34 +6,40 @@
 use lwl::LwprParams;
 use lwl::io::{Encoding, Meta, Model, ModelFile};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
+// Per-thread counters: the test harness runs tests on several threads at once, and a
+// process-wide count would mix their allocations into each other's peaks.
+thread_local! {
+    static CURRENT: Cell<isize> = const { Cell::new(0) };
+    static PEAK: Cell<isize> = const { Cell::new(0) };
+}
+
+fn add(bytes: isize) {
+    // `try_with`: the allocator also runs while thread-locals are being torn down.
+    let _ = CURRENT.try_with(|c| {
+        let now = c.get() + bytes;
+        c.set(now);
+        let _ = PEAK.try_with(|p| p.set(p.get().max(now)));
+    });
+}
 
 // SAFETY: forwards to the system allocator unchanged and only counts sizes.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let now = CURRENT.fetch_add(layout.size(), Ordering::SeqCst) + layout.size();
-        PEAK.fetch_max(now, Ordering::SeqCst);
+        add(layout.size() as isize);
         // SAFETY: same layout as given.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        CURRENT.fetch_sub(layout.size(), Ordering::SeqCst);
+        add(-(layout.size() as isize));
         // SAFETY: ptr came from `alloc` with this layout.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if new_size > layout.size() {
-            let now = CURRENT.fetch_add(new_size - layout.size(), Ordering::SeqCst) + new_size
-                - layout.size();
-            PEAK.fetch_max(now, Ordering::SeqCst);
-        } else {
-            CURRENT.fetch_sub(layout.size() - new_size, Ordering::SeqCst);
-        }
+        add(new_size as isize - layout.size() as isize);
         // SAFETY: forwarded unchanged.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -42,12 +48,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static ALLOC: Counting = Counting;
 
-/// Peak extra heap while loading `bytes`.
+/// Peak extra heap while loading `bytes`, on this thread.
 fn peak_while_loading(bytes: &[u8]) -> usize {
-    let base = CURRENT.load(Ordering::SeqCst);
-    PEAK.store(base, Ordering::SeqCst);
+    let base = CURRENT.with(Cell::get);
+    PEAK.with(|p| p.set(base));
     let _ = ModelFile::from_bytes(bytes);
-    PEAK.load(Ordering::SeqCst) - base
+    (PEAK.with(Cell::get) - base).max(0) as usize
 }
 
 fn crc32(data: &[u8]) -> u32 {
