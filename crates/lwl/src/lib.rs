@@ -34,6 +34,7 @@ pub mod realtime;
 pub mod rfwr;
 pub mod sim;
 pub mod table;
+mod tri;
 
 pub use error::{Error, Result};
 pub use kernel::Kernel;

@@ -139,26 +139,16 @@ impl Metric {
             }
             return;
         }
-        // D = Σ_k m_kᵀ m_k over the rows m_k of M (row k is zero before column k): an
-        // outer-product accumulation with contiguous inner loops, upper triangle first.
-        self.d.iter_mut().for_each(|v| *v = 0.0);
-        for k in 0..n {
-            let row = &self.m[k * n..(k + 1) * n];
-            for i in k..n {
-                let a = row[i];
-                if a == 0.0 {
-                    continue;
-                }
-                for (dv, rv) in self.d[i * n + i..(i + 1) * n].iter_mut().zip(&row[i..]) {
-                    *dv += a * rv;
-                }
-            }
-        }
-        for i in 0..n {
-            for j in 0..i {
-                self.d[i * n + j] = self.d[j * n + i];
-            }
-        }
+        crate::tri::gram_upper_tri(&self.m, n, &mut self.d);
+    }
+
+    /// `out[k·n + l] = (M D)_kl` for `l ≥ k` (entries below the diagonal are overwritten
+    /// with meaningless values). `4 M D` is the gradient of the penalty `Σ_ij D_ij²` with
+    /// respect to `M`. Full metrics only.
+    pub fn md_upper(&self, out: &mut [f64]) {
+        let n = self.n;
+        debug_assert!(!self.diag);
+        crate::tri::tri_times_sym_upper(&self.m, &self.d, n, out);
     }
 
     /// The quadratic form `dxᵀ D dx`.

@@ -201,39 +201,25 @@ impl Field {
             // column k on), ∂²ΣD²/∂M_kl² = 4 (D_ll + ‖m_k‖² + M_kl²); D is the value before
             // this step.
             self.metric.m_times(dx, &mut buf.mdx);
-            let with_penalty = pen_scale != 0.0;
-            let (m, d) = self.metric.m_and_d_mut();
-            for k in 0..n {
-                let mdx_k = buf.mdx[k];
-                let row_sq: f64 = if rule.meta {
-                    m[k * n + k..(k + 1) * n].iter().map(|v| v * v).sum()
-                } else {
-                    0.0
-                };
-                for l in k..n {
-                    let idx = k * n + l;
-                    let dq = 2.0 * dx[l] * mdx_k;
-                    let dw = dw_dq * dq;
-                    let pen = if with_penalty {
-                        4.0 * dot(&m[k * n + k..(k + 1) * n], &d[l * n + k..(l + 1) * n])
-                    } else {
-                        0.0
-                    };
-                    let g = transient * (deriv.dj_dw * dw + pen_scale * pen);
-                    let g2 = if rule.meta {
-                        let d2w = d2w_dq2 * dq * dq + dw_dq * 2.0 * dx[l] * dx[l];
-                        let pen2 = 4.0 * (d[l * n + l] + row_sq + m[idx] * m[idx]);
-                        transient * (deriv.dj_dw * d2w + deriv.d2j_dw2 * dw * dw + pen_scale * pen2)
-                    } else {
-                        0.0
-                    };
-                    let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
-                    let limit = if k == l { rule.diagonal_limit(m[idx]) } else { rule.max_step };
-                    let step = rule.step(g, g2, limit, &mut self.alpha[idx], h);
-                    // The penalty terms of later entries must see M before this step.
-                    buf.dq[idx] = step;
-                }
+            if pen_scale != 0.0 {
+                self.metric.md_upper(&mut buf.pen);
+            } else {
+                buf.pen.iter_mut().for_each(|v| *v = 0.0);
             }
+            let terms = GradientTerms {
+                transient,
+                dj_dw: deriv.dj_dw,
+                d2j_dw2: deriv.d2j_dw2,
+                dw_dq,
+                d2w_dq2,
+                pen_scale,
+            };
+            if rule.meta {
+                full_steps::<true>(self, dx, &terms, &rule, buf);
+            } else {
+                full_steps::<false>(self, dx, &terms, &rule, buf);
+            }
+            let m = self.metric.m_mut();
             for k in 0..n {
                 for l in k..n {
                     m[k * n + l] -= buf.dq[k * n + l];
@@ -241,6 +227,62 @@ impl Field {
             }
         }
         self.metric.refresh_d();
+    }
+}
+
+/// The scalars shared by every entry's gradient in one metric step.
+struct GradientTerms {
+    transient: f64,
+    dj_dw: f64,
+    d2j_dw2: f64,
+    dw_dq: f64,
+    d2w_dq2: f64,
+    pen_scale: f64,
+}
+
+/// The steps of the learned entries `k ≤ l` of a full `M`, written to `buf.dq` (applied by
+/// the caller, so that every entry's penalty term sees `M` before this step):
+/// `∂q/∂M_kl = 2 dx_l (M dx)_k`, `∂ΣD²/∂M_kl = 4 (M D)_kl` (precomputed in `buf.pen`, zero
+/// without penalty) and, with IDBD (`META`), `∂²ΣD²/∂M_kl² = 4 (D_ll + ‖m_k‖² + M_kl²)` with
+/// `m_k` row `k` of `M`. Monomorphised on `META` and run over row slices: this is the inner
+/// loop of the full-metric update (`n(n+1)/2` entries per active field).
+fn full_steps<const META: bool>(
+    f: &mut Field,
+    dx: &[f64],
+    t: &GradientTerms,
+    rule: &StepRule,
+    buf: &mut MetricScratch,
+) {
+    let n = f.c.len();
+    let (m, d) = (f.metric.m(), f.metric.d());
+    for k in 0..n {
+        let row = k * n + k..(k + 1) * n;
+        let m_row = &m[row.clone()];
+        let row_sq: f64 = if META { m_row.iter().map(|v| v * v).sum() } else { 0.0 };
+        let mdx_k = buf.mdx[k];
+        let (dx_t, pen_row) = (&dx[k..n], &buf.pen[row.clone()]);
+        let alpha_row = &mut f.alpha[row.clone()];
+        let steps = &mut buf.dq[row.clone()];
+        let mut h_row = if META { Some(&mut f.meta_h[row]) } else { None };
+        for j in 0..n - k {
+            let l = k + j;
+            let (dxl, mkl) = (dx_t[j], m_row[j]);
+            let dq = 2.0 * dxl * mdx_k;
+            let dw = t.dw_dq * dq;
+            let g = t.transient * (t.dj_dw * dw + t.pen_scale * 4.0 * pen_row[j]);
+            let (g2, h) = match h_row.as_deref_mut() {
+                Some(h_row) => {
+                    let d2w = t.d2w_dq2 * dq * dq + t.dw_dq * 2.0 * dxl * dxl;
+                    let pen2 = 4.0 * (d[l * n + l] + row_sq + mkl * mkl);
+                    let g2 =
+                        t.transient * (t.dj_dw * d2w + t.d2j_dw2 * dw * dw + t.pen_scale * pen2);
+                    (g2, Some(&mut h_row[j]))
+                }
+                None => (0.0, None),
+            };
+            let limit = if j == 0 { rule.diagonal_limit(mkl) } else { rule.max_step };
+            steps[j] = rule.step(g, g2, limit, &mut alpha_row[j], h);
+        }
     }
 }
 
