@@ -208,6 +208,16 @@ impl Lwpls {
         self.model.add_batch(xs, ys)
     }
 
+    /// The projection stop ratio `phi` of the parameters.
+    pub fn phi(&self) -> f64 {
+        self.fit.phi
+    }
+
+    /// The fixed number of projections of the parameters (0: the stop rule).
+    pub fn n_projections(&self) -> usize {
+        self.fit.n_projections
+    }
+
     /// Sets `h` directly.
     pub fn set_h(&mut self, h: f64) -> Result<()> {
         self.model.set_h(h)

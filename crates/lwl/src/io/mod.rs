@@ -60,7 +60,9 @@ impl Meta {
         }
     }
 
-    fn check(&self, n_in: usize, n_out: usize) -> Result<()> {
+    /// Checks that there are `n_in` input and `n_out` output names, none empty and none
+    /// repeated within its list (what loading demands of a file).
+    pub fn check(&self, n_in: usize, n_out: usize) -> Result<()> {
         for (what, names, n) in
             [("input", &self.input_names, n_in), ("output", &self.output_names, n_out)]
         {
@@ -143,23 +145,13 @@ impl Model {
         }
     }
 
-    fn to_json(&self, meta: &Meta) -> Result<Vec<u8>> {
+    fn to_bytes(&self, meta: &Meta, encoding: Encoding) -> Result<Vec<u8>> {
         match self {
             // each learner
-            Model::Lwpr(m) => envelope::to_json(meta, m),
-            Model::Rfwr(m) => envelope::to_json(meta, m),
-            Model::Lwr(m) => envelope::to_json(meta, m),
-            Model::Lwpls(m) => envelope::to_json(meta, m),
-        }
-    }
-
-    fn to_binary(&self, meta: &Meta) -> Result<Vec<u8>> {
-        match self {
-            // each learner
-            Model::Lwpr(m) => envelope::to_binary(meta, m),
-            Model::Rfwr(m) => envelope::to_binary(meta, m),
-            Model::Lwr(m) => envelope::to_binary(meta, m),
-            Model::Lwpls(m) => envelope::to_binary(meta, m),
+            Model::Lwpr(m) => encode(meta, m, encoding),
+            Model::Rfwr(m) => encode(meta, m, encoding),
+            Model::Lwr(m) => encode(meta, m, encoding),
+            Model::Lwpls(m) => encode(meta, m, encoding),
         }
     }
 
@@ -262,10 +254,7 @@ pub struct ModelFile {
 impl ModelFile {
     /// Encodes the model in lwl's own format.
     pub fn to_bytes(&self, encoding: Encoding) -> Result<Vec<u8>> {
-        match encoding {
-            Encoding::Json => self.model.to_json(&self.meta),
-            Encoding::Binary => self.model.to_binary(&self.meta),
-        }
+        self.model.to_bytes(&self.meta, encoding)
     }
 
     /// Decodes a file of any [`FileKind`], detected from its content, and checks it
@@ -295,8 +284,7 @@ impl ModelFile {
 
     /// Writes the file atomically, in the encoding its extension names (`.json`, `.lwl`).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let bytes = self.to_bytes(Encoding::from_path(path)?)?;
-        write_atomically(path, |f| f.write_all(&bytes))
+        save_with(path, |enc| self.to_bytes(enc))
     }
 
     /// Reads a model file of any [`FileKind`].
@@ -310,4 +298,37 @@ impl ModelFile {
             other => other,
         })
     }
+}
+
+/// Encodes a borrowed model with its metadata: the bytes
+/// `ModelFile { meta, model: Model::X(model) }.to_bytes(encoding)` gives, without moving the
+/// model into a [`ModelFile`] (a binding that keeps the model elsewhere saves a copy).
+///
+/// The column names are not checked here; [`Meta::check`] them first, or loading the file
+/// will refuse it.
+///
+/// ```
+/// use lwl::io::{Encoding, Meta, Model, ModelFile};
+/// let rfwr = lwl::RfwrParams::new(2, 1).build().unwrap();
+/// let meta = Meta::default_names(2, 1);
+/// let bytes = lwl::io::encode(&meta, &rfwr, Encoding::Binary).unwrap();
+/// let file = ModelFile { meta, model: Model::Rfwr(rfwr) };
+/// assert_eq!(bytes, file.to_bytes(Encoding::Binary).unwrap());
+/// ```
+pub fn encode<T: Persist>(meta: &Meta, model: &T, encoding: Encoding) -> Result<Vec<u8>> {
+    match encoding {
+        Encoding::Json => envelope::to_json(meta, model),
+        Encoding::Binary => envelope::to_binary(meta, model),
+    }
+}
+
+/// Writes a borrowed model atomically, in the encoding the extension of `path` names: what
+/// [`ModelFile::save`] writes for the same model and metadata.
+pub fn save<T: Persist>(path: &Path, meta: &Meta, model: &T) -> Result<()> {
+    save_with(path, |enc| encode(meta, model, enc))
+}
+
+fn save_with(path: &Path, encode: impl FnOnce(Encoding) -> Result<Vec<u8>>) -> Result<()> {
+    let bytes = encode(Encoding::from_path(path)?)?;
+    write_atomically(path, |f| f.write_all(&bytes))
 }
