@@ -6,8 +6,8 @@ use pyo3::exceptions::{
     PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
 };
 
-/// Bad data and bad parameters are `ValueError`; file-system trouble is `OSError`; a
-/// numerical failure (or a variant added later) is `RuntimeError`.
+/// Bad data, bad parameters and malformed model files are `ValueError`; file-system
+/// trouble is `OSError`; a numerical failure (or a variant added later) is `RuntimeError`.
 pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
@@ -16,7 +16,8 @@ pub fn to_py(e: Error) -> PyErr {
         | Error::DimensionMismatch { .. }
         | Error::NonFinite { .. }
         | Error::Empty(_)
-        | Error::DataFile { .. } => PyValueError::new_err(msg),
+        | Error::DataFile { .. }
+        | Error::Format { .. } => PyValueError::new_err(msg),
         Error::Io { .. } => PyOSError::new_err(msg),
         _ => PyRuntimeError::new_err(msg),
     }

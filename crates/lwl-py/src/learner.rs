@@ -12,23 +12,24 @@
 use crate::arrays::{Rows, rows, to_numpy};
 use crate::errors::IntoPyResult;
 use crate::params::{self, ParamValue};
-use crate::serial;
+use lwl::io::{Encoding, Meta, Model, ModelFile, Persist};
 use lwl::learner::ParamText;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
-use serde::Serialize;
-use serde::de::DeserializeOwned;
-use std::path::PathBuf;
+use std::path::Path;
 
-/// A Rust model the Python package exposes.
-pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + Sync {
-    /// Parameters, settable by their documented names.
-    type Params: ParamText;
+/// A Rust model the Python package exposes. Its file format is the library's
+/// ([`Persist`]: `lwl::io` encodes, decodes and validates it; the binding only picks the
+/// encoding and maps errors).
+///
+/// Its parameters are the [`Persist::Params`] the file stores, settable by their documented
+/// names ([`ParamText`]).
+pub trait PyLearner: Persist<Params: ParamText> + Clone + PartialEq + Send + Sync {
     /// Per-call scratch of [`PyLearner::predict_detailed`].
     type Scratch: Send;
-    /// Short name written into model bytes (`lwpr`, `rfwr`, ...).
-    const KIND: &'static str;
+    /// The model of this kind inside `m`; `None` when it holds another learner.
+    fn from_model(m: Model) -> Option<Self>;
     /// Default parameters for the given dimensions.
     fn default_params(n_in: usize, n_out: usize) -> Self::Params;
     /// Checks the parameters and builds an empty model.
@@ -57,8 +58,6 @@ pub trait PyLearner: Clone + PartialEq + Serialize + DeserializeOwned + Send + S
         conf: &mut [f64],
         jac: &mut [f64],
     ) -> lwl::Result<()>;
-    /// Consistency check of a model read from bytes.
-    fn check_loaded(&self) -> lwl::Result<()>;
     /// Work after a run of updates (memory-based learners select their bandwidth here).
     fn finish_training(&mut self) -> lwl::Result<()> {
         Ok(())
@@ -204,7 +203,7 @@ pub fn predict<'py, M: PyLearner>(
     if detailed && !M::DETAILED {
         return Err(PyRuntimeError::new_err(format!(
             "{} gives no confidence or Jacobian",
-            M::KIND
+            M::ALGORITHM
         )));
     }
     let n = xr.rows;
@@ -253,32 +252,58 @@ pub fn predict<'py, M: PyLearner>(
     Ok(PyTuple::new(py, parts)?.into_any())
 }
 
-/// The model's bytes (see [`serial`]).
-pub fn to_bytes<'py, M: PyLearner>(py: Python<'py>, model: &M) -> PyResult<Bound<'py, PyBytes>> {
-    let bytes = serial::to_bytes(M::KIND, model).map_err(PyRuntimeError::new_err)?;
+/// The model's bytes: lwl's binary model-file format (what `save` writes to a `.lwl` file),
+/// encoded with the interpreter released.
+pub fn to_bytes<'py, M: PyLearner>(
+    py: Python<'py>,
+    model: &M,
+    meta: &Meta,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let bytes = py.detach(|| lwl::io::encode(meta, model, Encoding::Binary)).py()?;
     Ok(PyBytes::new(py, &bytes))
 }
 
-/// A model from its bytes; malformed bytes are a `ValueError`.
-pub fn from_bytes<M: PyLearner>(bytes: &[u8]) -> PyResult<M> {
-    let m: M = serial::from_bytes(M::KIND, bytes).map_err(PyValueError::new_err)?;
-    m.check_loaded().py()?;
-    Ok(m)
+/// The model in `file` if it holds this learner; otherwise a `ValueError` naming both.
+fn unpack<M: PyLearner>(file: ModelFile, origin: &str) -> PyResult<(M, Meta)> {
+    let ModelFile { meta, model } = file;
+    let found = model.algorithm();
+    M::from_model(model).map(|m| (m, meta)).ok_or_else(|| {
+        value_error(format!(
+            "{origin}this is an {found} model, not {} (lwl.load returns the class a file \
+             holds)",
+            M::ALGORITHM
+        ))
+    })
 }
 
-/// Writes the model's bytes to `path`.
-pub fn save<M: PyLearner>(model: &M, path: PathBuf) -> PyResult<()> {
-    let bytes = serial::to_bytes(M::KIND, model).map_err(PyRuntimeError::new_err)?;
-    std::fs::write(&path, bytes).map_err(|e| crate::errors::io_to_py(&path, &e))
+/// A model from bytes of any model file `lwl` reads (usually from `to_bytes`); malformed
+/// bytes are a `ValueError` with the library's reason.
+pub fn from_bytes<M: PyLearner>(py: Python<'_>, bytes: &[u8]) -> PyResult<(M, Meta)> {
+    let (file, _) = py.detach(|| ModelFile::from_bytes(bytes)).py()?;
+    unpack(file, "")
 }
 
-/// Reads a model written by [`save`].
-pub fn load<M: PyLearner>(path: PathBuf) -> PyResult<M> {
-    let bytes = std::fs::read(&path).map_err(|e| crate::errors::io_to_py(&path, &e))?;
-    let m: M = serial::from_bytes(M::KIND, &bytes)
-        .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
-    m.check_loaded().py()?;
-    Ok(m)
+/// Writes the model atomically with the library's save, in the encoding the extension
+/// names (`.json` or `.lwl`, as `lwl fit --out`). Another extension is a `ValueError`; a
+/// failed write an `OSError`, and the file is left as it was.
+pub fn save<M: PyLearner>(py: Python<'_>, model: &M, meta: &Meta, path: &Path) -> PyResult<()> {
+    Encoding::from_path(path).map_err(|e| value_error(e.to_string()))?;
+    py.detach(|| lwl::io::save(path, meta, model)).py()
+}
+
+/// Reads any model file (binary or JSON, by content) and checks it is one of this learner.
+pub fn load<M: PyLearner>(py: Python<'_>, path: &Path) -> PyResult<(M, Meta)> {
+    let (file, _) = crate::files::read(py, path)?;
+    unpack(file, &format!("{}: ", path.display()))
+}
+
+/// Checks new column names against the model's dimensions (the rule loading applies).
+pub fn check_names(meta: &Meta, n_in: usize, n_out: usize) -> PyResult<()> {
+    meta.check(n_in, n_out).map_err(|e| match e {
+        // The reason alone: no file is involved yet.
+        lwl::Error::Format { reason } => value_error(reason),
+        other => crate::errors::to_py(other),
+    })
 }
 
 /// A parameter by name, for `model.<name>` attribute access.
@@ -314,6 +339,8 @@ macro_rules! learner_class {
         #[pyo3::pyclass(module = "lwl", name = $name)]
         pub struct $class {
             pub(crate) model: $model,
+            /// Column names saved with the model (`x1..`, `y1..` unless set or loaded).
+            pub(crate) meta: lwl::io::Meta,
         }
 
         #[pyo3::pymethods]
@@ -327,7 +354,12 @@ macro_rules! learner_class {
                 n_out: i64,
                 params: Option<&pyo3::Bound<'_, pyo3::types::PyDict>>,
             ) -> pyo3::PyResult<Self> {
-                Ok(Self { model: $crate::learner::new_model(n_in, n_out, params)? })
+                let model: $model = $crate::learner::new_model(n_in, n_out, params)?;
+                let meta = lwl::io::Meta::default_names(
+                    $crate::learner::PyLearner::n_in(&model),
+                    $crate::learner::PyLearner::n_out(&model),
+                );
+                Ok(Self { model, meta })
             }
 
             /// Learns one sample (1-D `x` of length n_in, `y` of length n_out) or a batch
@@ -389,45 +421,88 @@ macro_rules! learner_class {
                 $crate::learner::param_attr(py, &self.model, $name, name)
             }
 
-            /// The model as bytes (the format `from_bytes`, pickle and `load` read).
+            /// Input column names, saved with the model (``lwl predict`` reads a CSV file's
+            /// inputs by them). ``x1, x2, ...`` unless set or loaded from a file; setting
+            /// needs ``n_in`` distinct non-empty names.
+            #[getter]
+            fn get_input_names(&self) -> Vec<String> {
+                self.meta.input_names.clone()
+            }
+
+            #[setter]
+            fn set_input_names(&mut self, names: Vec<String>) -> pyo3::PyResult<()> {
+                let meta = lwl::io::Meta { input_names: names, ..self.meta.clone() };
+                $crate::learner::check_names(&meta, self.n_in(), self.n_out())?;
+                self.meta = meta;
+                Ok(())
+            }
+
+            /// Output column names, saved with the model (the header of ``lwl predict``).
+            /// ``y1, y2, ...`` unless set or loaded; setting needs ``n_out`` distinct
+            /// non-empty names.
+            #[getter]
+            fn get_output_names(&self) -> Vec<String> {
+                self.meta.output_names.clone()
+            }
+
+            #[setter]
+            fn set_output_names(&mut self, names: Vec<String>) -> pyo3::PyResult<()> {
+                let meta = lwl::io::Meta { output_names: names, ..self.meta.clone() };
+                $crate::learner::check_names(&meta, self.n_in(), self.n_out())?;
+                self.meta = meta;
+                Ok(())
+            }
+
+            /// The model in lwl's binary model-file format: the bytes ``save`` writes to a
+            /// ``.lwl`` file, which ``from_bytes``, ``load``, ``lwl.load`` and the ``lwl``
+            /// command line read.
             fn to_bytes<'py>(
                 &self,
                 py: pyo3::Python<'py>,
             ) -> pyo3::PyResult<pyo3::Bound<'py, pyo3::types::PyBytes>> {
-                $crate::learner::to_bytes(py, &self.model)
+                $crate::learner::to_bytes(py, &self.model, &self.meta)
             }
 
-            /// The model stored in `data` (from `to_bytes`); malformed data raises ValueError.
+            /// The model stored in ``data`` (``to_bytes``, or the content of any model file
+            /// of this learner); malformed data, or another learner's, raises ValueError.
             #[staticmethod]
-            fn from_bytes(data: &[u8]) -> pyo3::PyResult<Self> {
-                Ok(Self { model: $crate::learner::from_bytes(data)? })
+            fn from_bytes(py: pyo3::Python<'_>, data: &[u8]) -> pyo3::PyResult<Self> {
+                let (model, meta) = $crate::learner::from_bytes(py, data)?;
+                Ok(Self { model, meta })
             }
 
-            /// Writes the model to the file `path`; failures raise OSError.
-            fn save(&self, path: std::path::PathBuf) -> pyo3::PyResult<()> {
-                $crate::learner::save(&self.model, path)
+            /// Writes the model file ``path`` atomically (a crash leaves the old file or the
+            /// new one): ``.json`` is lwl's JSON encoding, ``.lwl`` its binary one, as with
+            /// ``lwl fit --out``; another extension raises ValueError, a failed write OSError.
+            fn save(&self, py: pyo3::Python<'_>, path: std::path::PathBuf) -> pyo3::PyResult<()> {
+                $crate::learner::save(py, &self.model, &self.meta, &path)
             }
 
-            /// Reads a model written by `save`: a missing file raises FileNotFoundError, a
-            /// malformed one ValueError.
+            /// Reads a model file (binary or JSON, recognised by content; e.g. from ``save``
+            /// or ``lwl fit``): a missing file raises FileNotFoundError, a malformed one, or
+            /// one of another learner, ValueError with the reason.
             #[staticmethod]
-            fn load(path: std::path::PathBuf) -> pyo3::PyResult<Self> {
-                Ok(Self { model: $crate::learner::load(path)? })
+            fn load(py: pyo3::Python<'_>, path: std::path::PathBuf) -> pyo3::PyResult<Self> {
+                let (model, meta) = $crate::learner::load(py, &path)?;
+                Ok(Self { model, meta })
             }
 
-            /// Pickling and `copy.deepcopy` go through `to_bytes` / `from_bytes`.
+            /// Pickling, ``copy.copy`` and ``copy.deepcopy`` go through ``to_bytes`` /
+            /// ``from_bytes`` (no temporary files).
             fn __reduce__<'py>(
                 slf: &pyo3::Bound<'py, Self>,
             ) -> pyo3::PyResult<(pyo3::Bound<'py, pyo3::PyAny>, (pyo3::Bound<'py, pyo3::types::PyBytes>,))> {
                 use pyo3::types::PyAnyMethods;
                 let py = slf.py();
-                let bytes = $crate::learner::to_bytes(py, &slf.borrow().model)?;
+                let this = slf.borrow();
+                let bytes = $crate::learner::to_bytes(py, &this.model, &this.meta)?;
                 Ok((slf.get_type().getattr("from_bytes")?, (bytes,)))
             }
 
-            /// Two models are equal when their whole learned state is.
+            /// Two models are equal when their whole learned state and their column names
+            /// are.
             fn __eq__(&self, other: pyo3::PyRef<'_, Self>) -> bool {
-                self.model == other.model
+                self.model == other.model && self.meta == other.meta
             }
 
             $($extra)*

@@ -10,10 +10,15 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 impl PyLearner for Lwpr {
-    type Params = LwprParams;
     type Scratch = Prediction;
-    const KIND: &'static str = "lwpr";
     const DETAILED: bool = true;
+
+    fn from_model(m: lwl::io::Model) -> Option<Self> {
+        match m {
+            lwl::io::Model::Lwpr(m) => Some(m),
+            _ => None,
+        }
+    }
 
     fn default_params(n_in: usize, n_out: usize) -> LwprParams {
         LwprParams::new(n_in, n_out)
@@ -94,12 +99,6 @@ impl PyLearner for Lwpr {
         conf.copy_from_slice(&s.conf);
         jac.copy_from_slice(&s.jacobian);
         Ok(())
-    }
-
-    fn check_loaded(&self) -> lwl::Result<()> {
-        // The core validates nothing else on deserialisation yet (see the report): at least
-        // the parameters must be ones `build` accepts.
-        self.params().check()
     }
 }
 
@@ -231,22 +230,15 @@ crate::learner_class! {
 /// on learning. Raises ``OSError`` when the file cannot be read and ``ValueError`` when it is
 /// not a valid LWPR C library file.
 #[pyfunction]
-pub fn import_lwpr_c(path: std::path::PathBuf) -> PyResult<LWPR> {
-    let bytes = std::fs::read(&path).map_err(|e| crate::errors::io_to_py(&path, &e))?;
-    let (file, kind) = lwl::io::ModelFile::from_bytes(&bytes).map_err(|e| match e {
-        // A file that is not (or not a valid) model file is bad data for this call.
-        lwl::Error::Format { reason } => {
-            pyo3::exceptions::PyValueError::new_err(format!("{}: {reason}", path.display()))
-        }
-        other => crate::errors::to_py(other),
-    })?;
+pub fn import_lwpr_c(py: Python<'_>, path: std::path::PathBuf) -> PyResult<LWPR> {
+    let (file, kind) = crate::files::read(py, &path)?;
     match (kind, file.model) {
         (
             lwl::io::FileKind::LwprCBinary | lwl::io::FileKind::LwprCXml,
             lwl::io::Model::Lwpr(model),
-        ) => Ok(LWPR { model }),
+        ) => Ok(LWPR { model, meta: file.meta }),
         _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "{}: not an LWPR C library file (use LWPR.load for lwl's own files)",
+            "{}: not an LWPR C library file (use LWPR.load or lwl.load for lwl's own files)",
             path.display()
         ))),
     }

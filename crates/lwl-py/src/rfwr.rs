@@ -24,10 +24,15 @@ pub(crate) fn kernel_name(k: Kernel) -> &'static str {
 }
 
 impl PyLearner for Rfwr {
-    type Params = RfwrParams;
     type Scratch = Prediction;
-    const KIND: &'static str = "rfwr";
     const DETAILED: bool = true;
+
+    fn from_model(m: lwl::io::Model) -> Option<Self> {
+        match m {
+            lwl::io::Model::Rfwr(m) => Some(m),
+            _ => None,
+        }
+    }
 
     fn default_params(n_in: usize, n_out: usize) -> RfwrParams {
         RfwrParams::new(n_in, n_out)
@@ -108,10 +113,6 @@ impl PyLearner for Rfwr {
         conf.copy_from_slice(&s.confidence);
         jac.copy_from_slice(&s.jacobian);
         Ok(())
-    }
-
-    fn check_loaded(&self) -> lwl::Result<()> {
-        self.params().check()
     }
 }
 

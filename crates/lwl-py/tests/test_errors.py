@@ -126,15 +126,17 @@ def test_file_errors(tmp_path, model):
         model.save(tmp_path / "no_dir" / "m.lwl")
     bad = tmp_path / "bad.lwl"
     bad.write_bytes(b"not a model")
-    with pytest.raises(ValueError, match="bad.lwl: not an lwl model"):
+    with pytest.raises(ValueError, match="bad.lwl: not a model file"):
         lwl.LWPR.load(bad)
 
 
 def test_corrupt_bytes_are_value_errors(model):
     data = model.to_bytes()
-    with pytest.raises(ValueError, match="corrupt"):
+    with pytest.raises(ValueError, match="truncated or padded"):
         lwl.LWPR.from_bytes(data[: len(data) // 2])
-    with pytest.raises(ValueError, match="trailing"):
+    with pytest.raises(ValueError, match="truncated or padded"):
         lwl.LWPR.from_bytes(data + b"\0")
-    with pytest.raises(ValueError, match="not `lwpr`"):
-        lwl.LWPR.from_bytes(data[:6] + b"\x04rfwr" + data[11:])
+    with pytest.raises(ValueError, match="checksum mismatch"):
+        lwl.LWPR.from_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+    with pytest.raises(ValueError, match="not lwpr"):
+        lwl.LWPR.from_bytes(lwl.RFWR(2, 1).to_bytes())

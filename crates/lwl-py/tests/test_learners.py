@@ -187,10 +187,10 @@ def test_save_load_and_kind_check(learner_name, trained, tmp_path, grid):
     assert loaded == trained
     np.testing.assert_array_equal(loaded.predict(grid[0]), trained.predict(grid[0]))
     data = trained.to_bytes()
-    with pytest.raises(ValueError, match="corrupt"):
+    with pytest.raises(ValueError, match="truncated or padded file"):
         type(trained).from_bytes(data[: len(data) // 2])
     other = "LWPR" if learner_name != "LWPR" else "RFWR"
-    with pytest.raises(ValueError, match=f"not `{other.lower()}`"):
+    with pytest.raises(ValueError, match=f"not {other.lower()}"):
         getattr(lwl, other).from_bytes(data)
 
 

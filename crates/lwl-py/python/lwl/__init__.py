@@ -7,12 +7,14 @@ Low-level models mirror the Rust types and learn one sample (or a batch) at a ti
 * :class:`LWR` -- locally weighted regression (memory-based).
 * :class:`LWPLS` -- locally weighted partial least squares (memory-based).
 
-A model saved by the LWPR C library loads with :func:`import_lwpr_c`.
+Models are saved in lwl's model-file format (``model.save("m.lwl")`` or ``"m.json"``; the
+``lwl`` command line reads and writes the same files); :func:`load` returns whichever class a
+file holds. A model saved by the LWPR C library loads with :func:`import_lwpr_c`.
 
 scikit-learn estimators over them are in :mod:`lwl.sklearn` (``LWPRRegressor``,
 ``RFWRRegressor``, ``LWRRegressor``, ``LWPLSRegressor``).
 """
 
-from ._lwl import LWPLS, LWPR, LWR, RFWR, __version__, import_lwpr_c
+from ._lwl import LWPLS, LWPR, LWR, RFWR, __version__, import_lwpr_c, load
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c", "load"]

@@ -1,3 +1,4 @@
 from ._lwl import LWPLS as LWPLS, LWPR as LWPR, LWR as LWR, RFWR as RFWR, __version__ as __version__
+from ._lwl import import_lwpr_c as import_lwpr_c, load as load
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c", "load"]

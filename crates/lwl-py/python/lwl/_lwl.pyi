@@ -7,7 +7,7 @@ from typing import Any, Literal, Sequence, Union, final, overload
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c", "load"]
 
 __version__: str
 
@@ -109,16 +109,20 @@ class LWPR:
         """Centres of the receptive fields of one output, shape (n_fields, n_in)."""
     def distance_metrics(self, output: int = 0) -> _Array:
         """Distance metrics D of one output's fields, shape (n_fields, n_in, n_in)."""
+    input_names: list[str]
+    """Input column names saved with the model (``x1, ...`` unless set or loaded)."""
+    output_names: list[str]
+    """Output column names saved with the model (``y1, ...`` unless set or loaded)."""
     def to_bytes(self) -> bytes:
-        """The model as bytes."""
+        """The model in lwl's binary model-file format (what ``save`` writes to ``.lwl``)."""
     @staticmethod
     def from_bytes(data: bytes) -> "LWPR":
-        """The model stored in ``data``."""
+        """The model stored in ``data`` (any model file's content); ValueError if malformed."""
     def save(self, path: _Path) -> None:
-        """Writes the model to a file."""
+        """Writes the model file atomically: ``.lwl`` binary, ``.json`` JSON."""
     @staticmethod
     def load(path: _Path) -> "LWPR":
-        """Reads a model written by ``save``."""
+        """Reads a model file (from ``save`` or ``lwl fit``; binary or JSON)."""
     def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
     def __eq__(self, other: object, /) -> bool: ...
 
@@ -215,6 +219,8 @@ class RFWR:
     def centers(self) -> _Array:
         """Centres of the receptive fields, shape (n_fields, n_in)."""
     def get_params(self) -> dict[str, Any]: ...
+    input_names: list[str]
+    output_names: list[str]
     def to_bytes(self) -> bytes: ...
     @staticmethod
     def from_bytes(data: bytes) -> "RFWR": ...
@@ -259,6 +265,8 @@ class _Memory:
     def bandwidth_search(self) -> Union[dict[str, Any], None]:
         """The last leave-one-out search, or None."""
     def get_params(self) -> dict[str, Any]: ...
+    input_names: list[str]
+    output_names: list[str]
     def to_bytes(self) -> bytes: ...
     def save(self, path: _Path) -> None: ...
     def __reduce__(self) -> tuple[Any, tuple[bytes]]: ...
@@ -327,3 +335,6 @@ class LWPLS(_Memory):
 
 def import_lwpr_c(path: _Path) -> LWPR:
     """Imports a model saved by the LWPR C library (binary or XML) as an ``LWPR``."""
+
+def load(path: _Path) -> Union[LWPR, RFWR, LWR, LWPLS]:
+    """Reads any model file lwl reads and returns the class it holds."""

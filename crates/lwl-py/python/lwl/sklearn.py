@@ -59,7 +59,14 @@ class _IncrementalRegressor(RegressorMixin, BaseEstimator):
         return params
 
     def _new_model(self, X: np.ndarray, Y: np.ndarray) -> Any:
-        return self._model_class(X.shape[1], Y.shape[1], **self._model_params(X, Y))
+        model = self._model_class(X.shape[1], Y.shape[1], **self._model_params(X, Y))
+        # A DataFrame's column names go into the model file (``model_.save``), where
+        # ``lwl predict`` reads a CSV file's inputs by them; names the file format cannot
+        # hold (repeated or empty) keep the defaults x1, x2, ...
+        names = getattr(self, "feature_names_in_", None)
+        if names is not None and len(set(names)) == len(names) and all(names):
+            model.input_names = [str(n) for n in names]
+        return model
 
     @staticmethod
     def _as_2d(y: np.ndarray) -> np.ndarray:
