@@ -297,13 +297,25 @@ pub fn load<M: PyLearner>(py: Python<'_>, path: &Path) -> PyResult<(M, Meta)> {
     unpack(file, &format!("{}: ", path.display()))
 }
 
-/// Checks new column names against the model's dimensions (the rule loading applies).
-pub fn check_names(meta: &Meta, n_in: usize, n_out: usize) -> PyResult<()> {
-    meta.check(n_in, n_out).map_err(|e| match e {
+/// `meta` with new input or output names, checked against the model's dimensions (the rule
+/// loading applies).
+pub fn renamed(
+    meta: &Meta,
+    inputs: Option<Vec<String>>,
+    outputs: Option<Vec<String>>,
+    n_in: usize,
+    n_out: usize,
+) -> PyResult<Meta> {
+    let new = Meta {
+        input_names: inputs.unwrap_or_else(|| meta.input_names.clone()),
+        output_names: outputs.unwrap_or_else(|| meta.output_names.clone()),
+    };
+    new.check(n_in, n_out).map_err(|e| match e {
         // The reason alone: no file is involved yet.
         lwl::Error::Format { reason } => value_error(reason),
         other => crate::errors::to_py(other),
-    })
+    })?;
+    Ok(new)
 }
 
 /// A parameter by name, for `model.<name>` attribute access.
@@ -431,9 +443,8 @@ macro_rules! learner_class {
 
             #[setter]
             fn set_input_names(&mut self, names: Vec<String>) -> pyo3::PyResult<()> {
-                let meta = lwl::io::Meta { input_names: names, ..self.meta.clone() };
-                $crate::learner::check_names(&meta, self.n_in(), self.n_out())?;
-                self.meta = meta;
+                let (n, m) = (self.n_in(), self.n_out());
+                self.meta = $crate::learner::renamed(&self.meta, Some(names), None, n, m)?;
                 Ok(())
             }
 
@@ -447,9 +458,8 @@ macro_rules! learner_class {
 
             #[setter]
             fn set_output_names(&mut self, names: Vec<String>) -> pyo3::PyResult<()> {
-                let meta = lwl::io::Meta { output_names: names, ..self.meta.clone() };
-                $crate::learner::check_names(&meta, self.n_in(), self.n_out())?;
-                self.meta = meta;
+                let (n, m) = (self.n_in(), self.n_out());
+                self.meta = $crate::learner::renamed(&self.meta, None, Some(names), n, m)?;
                 Ok(())
             }
 
