@@ -1,9 +1,10 @@
-//! What the binding needs from a Rust model, and the generic `update` / `predict` / pickling
-//! code every Python class shares.
+//! What the binding needs from a Rust model, and the generic `update` / `predict` / file and
+//! pickling code every Python class shares (files and pickles are `lwl::io` model files).
 //!
-//! Adding a learner takes: `impl PyLearner for lwl::Rfwr` in its own file
-//! (like `lwpr.rs`, `rfwr.rs`), one `learner_class! { RFWR, "RFWR", lwl::Rfwr, { views } }`, one
-//! `m.add_class` line in `lib.rs`, the name in `python/lwl/__init__.py` and `_lwl.pyi`, and a
+//! Adding a learner takes: its `lwl::io::Persist` in the library, `impl PyLearner for
+//! lwl::Rfwr` in its own file (like `lwpr.rs`, `rfwr.rs`), one
+//! `learner_class! { RFWR, "RFWR", lwl::Rfwr, { views } }`, one `m.add_class` line in
+//! `lib.rs`, an arm in `files::load`, the name in `python/lwl/__init__.py` and `_lwl.pyi`, and a
 //! `RFWRRegressor(_IncrementalRegressor)` in `python/lwl/sklearn.py` whose `__init__` lists
 //! the parameters. Memory-based learners expose `finish_training` (bandwidth selection) in
 //! their `views` block by calling [`PyLearner::finish_training`]; the scikit-learn layer calls
