@@ -53,11 +53,12 @@ pub struct RealtimeArgs {
     /// ...or after this many milliseconds, whichever comes first.
     #[arg(long, default_value_t = 10)]
     pub publish_ms: u64,
-    /// Initial metric `init_d·I` (inputs normalised by their training std).
-    #[arg(long, default_value_t = 2.0)]
+    /// Initial metric `init_d·I` (inputs normalised by their training std). The default and
+    /// `--init-alpha`'s are the arm7 settings of the LWPR accuracy figures (README).
+    #[arg(long, default_value_t = 0.5)]
     pub init_d: f64,
     /// Initial learning rate of the metric.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 1000.0)]
     pub init_alpha: f64,
     /// Activation below which a new field is created.
     #[arg(long, default_value_t = 0.2)]

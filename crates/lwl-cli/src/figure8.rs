@@ -32,7 +32,7 @@ const TRANSITION: f64 = 1.0;
 /// Arguments of `lwl demo figure8`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct Figure8Args {
-    /// Learner of the inverse dynamics: `lwpr`, or `rfwr` (once RFWR is merged).
+    /// Learner of the inverse dynamics: `lwpr` or `rfwr`.
     #[arg(long, default_value = "lwpr")]
     pub algo: String,
     /// Seconds of learning on the upper 8 (and again on the lower 8).
@@ -127,12 +127,18 @@ fn build(args: &Figure8Args) -> Result<Model> {
             Ok(Model::Lwpr { model, learn: Cursor::new(2), look: Cursor::new(2) })
         }
         other => {
-            // Any other learner the CLI knows (RFWR once merged), with the same scales.
+            // Any other learner the CLI knows, with the same scales. RFWR's default
+            // `init_d = 25` (the cross benchmark's) is far too narrow for these six scaled
+            // inputs: `init_d = 5` unless the user sets it (measured in docs/realtime.md).
+            let mut sets = args.sets.clone();
+            if other == "rfwr" && !sets.iter().any(|(k, _)| k == "init_d") {
+                sets.insert(0, ("init_d".to_string(), "5".to_string()));
+            }
             let spec = crate::algos::Spec {
                 algo: other,
                 n_in: 6,
                 n_out: 2,
-                sets: &args.sets,
+                sets: &sets,
                 normalization: Some((NORM_IN.to_vec(), NORM_OUT.to_vec())),
                 seed: 1,
             };
