@@ -55,10 +55,10 @@ pub struct RealtimeArgs {
     pub publish_ms: u64,
     /// Initial metric `init_d·I` (inputs normalised by their training std). The default and
     /// `--init-alpha`'s are the arm7 settings of the LWPR accuracy figures (README).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = ARM7_INIT_D)]
     pub init_d: f64,
     /// Initial learning rate of the metric.
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = ARM7_INIT_ALPHA)]
     pub init_alpha: f64,
     /// Activation below which a new field is created.
     #[arg(long, default_value_t = 0.2)]
@@ -185,6 +185,11 @@ fn load_arm7(path: &str) -> Result<Stream> {
     let d = table.dataset(&inputs, &targets)?;
     Ok(Stream { x: d.x, y: d.y, n: 21 })
 }
+
+/// `init_d` of the arm7 model (the settings of the README's LWPR arm7 figures).
+const ARM7_INIT_D: f64 = 0.5;
+/// `init_alpha` of the arm7 model.
+const ARM7_INIT_ALPHA: f64 = 1000.0;
 
 /// The arm7 model: 21 inputs and 7 outputs normalised by their training std.
 fn arm7_model(s: &Stream, init_d: f64, init_alpha: f64, w_gen: f64) -> Result<Lwpr> {
@@ -465,7 +470,7 @@ fn growth(args: &GrowthArgs) -> Result<()> {
     let (x, y, n_in, n_out, mut model) = match args.dataset.as_str() {
         "arm7" => {
             let s = load_arm7(&args.data)?;
-            let m = arm7_model(&s, 2.0, 10.0, 0.2)?;
+            let m = arm7_model(&s, ARM7_INIT_D, ARM7_INIT_ALPHA, 0.2)?;
             (s.x, s.y, 21, 7, m)
         }
         "cross20d" => {
