@@ -10,6 +10,12 @@
 //! A row starts at the multiple of four at or below its first needed column. The extra
 //! leading entries are still exact: every term they add beyond their own sum is a product
 //! with a zero of `M` below its diagonal.
+//!
+//! Both products are compiled for AVX2/AVX as well and picked at run time (`multiversion`):
+//! wider registers, same operations in the same order (Rust never fuses a multiply and an
+//! add into an FMA on its own), so the same bits on every machine.
+
+use multiversion::multiversion;
 
 /// `out[c] = Σ_j a(j) · b[(j0 + j)·n + c]` for `c ∈ c0..n`, `j ∈ 0..count`, summed in
 /// ascending `j`; `a(j) = a[a0 + j·a_stride]`. Columns go in blocks of 8, then 4, then 1.
@@ -82,6 +88,7 @@ fn block<const B: usize>(
 }
 
 /// `d = MᵀM` (all `n × n` entries). `D_il = Σ_{k ≤ i} M_ki M_kl`, in ascending `k`.
+#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
     let (m, d) = (&m[..n * n], &mut d[..n * n]);
     for i in 0..n {
@@ -97,6 +104,7 @@ pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
 
 /// `out[k·n + l] = (M D)_kl = Σ_{j ≥ k} M_kj D_jl` for `l ≥ k`, in ascending `j` (`D`
 /// symmetric). Entries of `out` below the diagonal are overwritten with meaningless values.
+#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn tri_times_sym_upper(m: &[f64], d: &[f64], n: usize, out: &mut [f64]) {
     let (m, d, out) = (&m[..n * n], &d[..n * n], &mut out[..n * n]);
     for k in 0..n {
