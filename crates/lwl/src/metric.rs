@@ -280,7 +280,10 @@ impl Metric {
                 out[k * n + l] = if l < k {
                     0.0
                 } else {
-                    4.0 * (k..n).map(|j| self.m[k * n + j] * self.d[j * n + l]).sum::<f64>()
+                    // D is symmetric: row l of D is its column l, contiguous in memory.
+                    let (m_row, d_row) =
+                        (&self.m[k * n + k..(k + 1) * n], &self.d[l * n + k..(l + 1) * n]);
+                    4.0 * m_row.iter().zip(d_row).map(|(a, b)| a * b).sum::<f64>()
                 };
             }
         }

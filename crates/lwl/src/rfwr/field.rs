@@ -199,11 +199,11 @@ impl Field {
         }
         let k = w / denom;
         let inv_l = 1.0 / lambda;
-        for a in 0..n1 {
-            for b in a..n1 {
-                let v = (self.p[a * n1 + b] - k * px[a] * px[b]) * inv_l;
-                self.p[a * n1 + b] = v;
-                self.p[b * n1 + a] = v;
+        // Row-wise over the whole matrix (vectorises); `px[a] * px[b]` is commutative
+        // bit for bit, so `P` stays exactly symmetric.
+        for (row, pa) in self.p.chunks_exact_mut(n1).zip(px.iter()) {
+            for (v, pb) in row.iter_mut().zip(px.iter()) {
+                *v = (*v - k * (pa * pb)) * inv_l;
             }
         }
         for (ui, pi) in u.iter_mut().zip(px.iter()) {
@@ -233,11 +233,9 @@ impl Field {
             px[a] = self.p[a * n1 + i];
         }
         let k = delta / denom;
-        for a in 0..n1 {
-            for b in a..n1 {
-                let v = self.p[a * n1 + b] - k * px[a] * px[b];
-                self.p[a * n1 + b] = v;
-                self.p[b * n1 + a] = v;
+        for (row, pa) in self.p.chunks_exact_mut(n1).zip(px.iter()) {
+            for (v, pb) in row.iter_mut().zip(px.iter()) {
+                *v -= k * (pa * pb);
             }
         }
         // e = 0 - β_i (row i), β += delta · P^{new} e_i eᵀ = delta · px/denom · eᵀ.

@@ -101,21 +101,32 @@ pub(crate) fn metric_gradient(
     }
     let w_sum = field.w_sum;
     let share = s.w / w_sum;
-    for idx in 0..metric.storage_len() {
-        if !metric.is_learned(idx) {
-            gs.grad[idx] = 0.0;
-            gs.grad2[idx] = 0.0;
-            continue;
-        }
+    let pen_dw = penalty * (w_sum - s.w) / (w_sum * w_sum);
+    for_learned(metric.n(), metric.is_diagonal(), |idx, l| {
         let dw = k1 * gs.dq[idx];
         gs.grad[idx] = dw * g + share * penalty * gs.pen[idx];
         if second {
-            let (_, l) = metric.index_kl(idx);
             let d2w = k2 * gs.dq[idx] * gs.dq[idx] + k1 * 2.0 * s.dx[l] * s.dx[l];
-            gs.grad2[idx] = d2w * g
-                + dw * dw * g1
-                + penalty * dw * (w_sum - s.w) / (w_sum * w_sum) * gs.pen[idx]
-                + share * penalty * gs.pen2[idx];
+            gs.grad2[idx] =
+                d2w * g + dw * dw * g1 + pen_dw * dw * gs.pen[idx] + share * penalty * gs.pen2[idx];
+        }
+    });
+}
+
+/// Calls `f(idx, l)` for every learned entry `M_kl` (stored at `idx`) of an `n`-input metric,
+/// without the integer divisions of `Metric::index_kl`: the diagonal, or the upper triangle `l ≥ k`. The
+/// other entries of the gradient buffers are never written and stay zero.
+#[inline]
+fn for_learned(n: usize, diagonal: bool, mut f: impl FnMut(usize, usize)) {
+    if diagonal {
+        for i in 0..n {
+            f(i, i);
+        }
+    } else {
+        for k in 0..n {
+            for l in k..n {
+                f(k * n + l, l);
+            }
         }
     }
 }
@@ -127,41 +138,40 @@ pub(crate) fn metric_gradient(
 /// change of a log learning rate is clipped to ±0.1 per step.
 pub(crate) fn step_metric(field: &mut Field, gs: &GradScratch, meta: Option<f64>) {
     let limit = 0.1 * field.metric.max_abs_m();
-    let len = field.metric.storage_len();
-    for idx in 0..len {
-        if !field.metric.is_learned(idx) {
-            continue;
-        }
+    let Field { metric, alpha, meta_b, meta_h, .. } = field;
+    let (n, diagonal) = (metric.n(), metric.is_diagonal());
+    let m = metric.m_mut();
+    for_learned(n, diagonal, |idx, _| {
         let g = gs.grad[idx];
         if !g.is_finite() {
-            continue;
+            return;
         }
         match meta {
             None => {
-                let step = field.alpha[idx] * g;
+                let step = alpha[idx] * g;
                 if step.abs() > limit {
-                    field.alpha[idx] *= 0.5;
+                    alpha[idx] *= 0.5;
                 } else {
-                    field.metric.m_mut()[idx] -= step;
+                    m[idx] -= step;
                 }
             }
             Some(theta) => {
-                let db = (-theta * g * field.meta_h[idx]).clamp(-0.1, 0.1);
-                field.meta_b[idx] += db;
-                let alpha = field.meta_b[idx].exp();
-                let mut step = alpha * g;
+                let db = (-theta * g * meta_h[idx]).clamp(-0.1, 0.1);
+                meta_b[idx] += db;
+                let a = meta_b[idx].exp();
+                let mut step = a * g;
                 if step.abs() > limit {
-                    field.meta_b[idx] -= std::f64::consts::LN_2;
+                    meta_b[idx] -= std::f64::consts::LN_2;
                     step = 0.0;
                 }
-                field.alpha[idx] = alpha;
-                field.metric.m_mut()[idx] -= step;
+                alpha[idx] = a;
+                m[idx] -= step;
                 let g2 = if gs.grad2[idx].is_finite() { gs.grad2[idx] } else { 0.0 };
-                let keep = (1.0 - alpha * g2).max(0.0);
-                field.meta_h[idx] = field.meta_h[idx] * keep - step;
+                let keep = (1.0 - a * g2).max(0.0);
+                meta_h[idx] = meta_h[idx] * keep - step;
             }
         }
-    }
+    });
     field.metric.refresh_d();
 }
 

@@ -833,3 +833,62 @@ fn growth_guard_bounds_the_field_size() {
     }
     assert!(RfwrParams::new(2, 1).max_growth(0.5).build().is_err());
 }
+
+/// Streams `rows` samples `y = 0.5 + x1 + N(0, 0.01)` with an irrelevant second input
+/// `U(-0.1, 0.1)` through one field (fixed metric, `λ = 1`, ridge 0.3 on the inputs); the
+/// traces start after `skip` samples. Returns the field, the data and the ridge.
+fn ridge_stream(rows: usize, seed: u64, skip: usize) -> (Field, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let noise = rand_distr::Normal::new(0.0, 0.1).unwrap();
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for _ in 0..rows {
+        let (a, b) = (rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1));
+        x.extend([a, b]);
+        y.push(0.5 + a + rng.sample(noise));
+    }
+    let ridge = vec![0.3, 0.3, 1e-3];
+    let metric = Metric::diagonal(&[2.0, 2.0]).unwrap();
+    let mut f = Field::new(&[0.0, 0.0], metric, &ridge, 1, 1.0, 1.0);
+    f.traces_on = true;
+    let mut b = buffers(2, 1);
+    for i in 0..rows {
+        f.tilde(&x[2 * i..2 * i + 2], &mut b.xt);
+        let w = Kernel::Gaussian.weight(f.metric.quad(&b.xt[..2]));
+        let info = f.rls(&b.xt, &y[i..i + 1], w, 1.0, &mut b.e, &mut b.px, &mut b.u).unwrap();
+        if i >= skip {
+            f.update_w_e(w, 1.0, &b.e);
+            f.update_h_r(w, 1.0, &b.xt, &b.e, info);
+        }
+    }
+    (f, x, y, ridge)
+}
+
+#[test]
+fn incremental_ridge_gradient_agrees_with_the_batch_gradient_once_the_model_is_determined() {
+    // Eq. 21 with the traces of a long stream against the exact batch derivative of
+    // eq. 12 on the same data. Traces that include the first samples (β still ≈ 0, so
+    // e_cv ≈ y is correlated with x̃) carry a bias that no later sample removes; started
+    // after n + 1 samples (the model's rule) the irrelevant input's derivative agrees.
+    let batch_of = |f: &Field, x: &[f64], y: &[f64], ridge: &[f64]| {
+        let prob = BatchProblem {
+            c: &f.c,
+            metric: &f.metric,
+            kernel: Kernel::Gaussian,
+            ridge,
+            penalty: 0.0,
+            x,
+            y,
+            m: 1,
+        };
+        prob.gradient().unwrap().1
+    };
+    let (f, x, y, ridge) = ridge_stream(20000, 5, 0);
+    let batch = batch_of(&f, &x, &y, &ridge);
+    let early = super::metric::ridge_gradient(&f, 0);
+    assert!(early.abs() > 1e4 * batch[0].abs(), "{early} vs {}", batch[0]);
+    let (f, x, y, ridge) = ridge_stream(20000, 5, 3);
+    let batch = batch_of(&f, &x, &y, &ridge);
+    let late = super::metric::ridge_gradient(&f, 1);
+    assert!(late * batch[1] > 0.0 && (late / batch[1] - 1.0).abs() < 0.5, "{late} vs {}", batch[1]);
+    assert!(super::metric::ridge_gradient(&f, 0).abs() < 1e-3 * early.abs());
+}
