@@ -634,9 +634,12 @@ fn update_field(
         return false;
     };
     field.n_data = lambda * field.n_data + w;
-    // Appendix 8.1: the prior r² lost to forgetting is added back.
+    // Appendix 8.1: the prior r² lost to forgetting is added back. `pending` is the
+    // deficit `r² - (prior held in P⁻¹)`; forgetting scales the held prior by λ, so the
+    // deficit becomes `λ·pending + (1-λ)r²` (eq. 24 when the increments are applied every
+    // step; with accumulation a plain sum would over-compensate).
     for (pending, r) in field.ridge_pending.iter_mut().zip(&field.ridge) {
-        *pending += (1.0 - lambda) * r * r;
+        *pending = lambda * *pending + (1.0 - lambda) * r * r;
     }
     // The traces start once the local model has seen `min_samples` effective samples (the
     // errors of a younger model would bias E/W upwards and push the field to grow), and
@@ -675,10 +678,18 @@ fn update_field(
             }
         }
     }
-    for i in 0..field.n1() {
+    // Appendix 8.1 suggests accumulating the ridge increments until they exceed a chosen
+    // threshold. An increment `δ` at entry `i` changes `P` by a relative amount of about
+    // `δ·P_ii`, so it is applied once `|δ| ≥ 1 % of max(r_i², 1/P_ii)` (`1/P_ii ≥ r_i²` is
+    // the information of direction `i` given the others). Relative to `r_i²` alone, tiny
+    // priors under plenty of data (the default `r = 0.001`) cost an `O(n²)` rank-one update
+    // of `P` every other sample for a change of `P` below 1e-6.
+    let n1 = field.n1();
+    for i in 0..n1 {
         let pending = field.ridge_pending[i];
         let r2 = field.ridge[i] * field.ridge[i];
-        if pending != 0.0 && pending.abs() >= 0.01 * r2 {
+        let scale = r2.max(1.0 / field.p[i * n1 + i]);
+        if pending != 0.0 && pending.abs() >= 0.01 * scale {
             if field.add_ridge_point(i, pending, &mut s.px) {
                 field.ridge_pending[i] = 0.0;
             } else if pending < 0.0 {

@@ -149,7 +149,8 @@ fn rls_with_weights_and_ridge_equals_regression_with_fake_points() {
 #[test]
 fn forgetting_keeps_the_ridge_prior() {
     // One wide field with a fixed metric and constant λ: P⁻¹ must equal the forgotten data
-    // plus diag(r²) (within the 1 % accumulation of appendix 8.1).
+    // plus diag(r²), within the accumulation of appendix 8.1 (at most 1 % of
+    // max(r_i², 1/P_ii) pending).
     let lambda = 0.98;
     let params = RfwrParams::new(2, 1)
         .init_d(1e-4)
@@ -179,13 +180,15 @@ fn forgetting_keeps_the_ridge_prior() {
         }
     }
     assert_eq!(model.n_fields(), 1);
-    let inv = invert(&model.fields()[0].p, 3).unwrap();
-    let r2 = [0.16, 0.16, 0.04];
+    let p = &model.fields()[0].p;
+    let inv = invert(p, 3).unwrap();
+    let r2: [f64; 3] = [0.16, 0.16, 0.04];
     for r in 0..3 {
         for s in 0..3 {
             let prior = inv[r * 3 + s] - a[r * 3 + s];
             if r == s {
-                assert!(prior > 0.985 * r2[r] && prior < 1.0001 * r2[r], "{r}: {prior}");
+                let lag = 0.0101 * r2[r].max(1.0 / p[r * 3 + r]);
+                assert!(prior > r2[r] - lag && prior < 1.0001 * r2[r], "{r}: {prior}");
             } else {
                 assert!(prior.abs() < 1e-6, "{r},{s}: {prior}");
             }
