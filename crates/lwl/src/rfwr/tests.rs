@@ -895,3 +895,35 @@ fn incremental_ridge_gradient_agrees_with_the_batch_gradient_once_the_model_is_d
     assert!(late * batch[1] > 0.0 && (late / batch[1] - 1.0).abs() < 0.5, "{late} vs {}", batch[1]);
     assert!(super::metric::ridge_gradient(&f, 0).abs() < 1e-3 * early.abs());
 }
+
+#[test]
+fn paper_default_metric_sits_between_two_basins_on_the_narrow_ridge() {
+    // Why the outlier re-initialisation matters (docs/rfwr.md): for a field centred on the
+    // narrow ridge of the cross function, the batch cost of eq. 12 along D_22 (D_11 = 25)
+    // is higher at the paper's D_def = 25 than both at a much wider field (the "global
+    // regression" basin the paper warns about) and at the narrow optimum across the ridge.
+    let mut rng = Pcg64::seed_from_u64(9);
+    let noise = rand_distr::Normal::new(0.0, 0.1).unwrap();
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for _ in 0..4000 {
+        let (a, b) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        x.extend([a, b]);
+        y.push(crate::datasets::cross(a, b) + rng.sample(noise));
+    }
+    let cost = |d22: f64| {
+        let metric = Metric::diagonal(&[25.0, d22]).unwrap();
+        let prob = BatchProblem {
+            c: &[0.5, 0.0],
+            metric: &metric,
+            kernel: Kernel::Gaussian,
+            ridge: &[1e-3; 3],
+            penalty: 1e-7,
+            x: &x,
+            y: &y,
+            m: 1,
+        };
+        prob.cost().unwrap()
+    };
+    let (wide, default, narrow) = (cost(1.0), cost(25.0), cost(316.0));
+    assert!(default > 1.2 * wide && default > 1.8 * narrow, "{wide} {default} {narrow}");
+}
