@@ -7,6 +7,10 @@ use lwl::learner::ParamText;
 /// Names accepted by `--algo`.
 pub const ALGOS: &[&str] = &["lwpr", "rfwr", "lwr", "lwpls"];
 
+/// The learners that store every sample (their training order matters only to blocked
+/// cross-validation, which reads storage order as time).
+pub const MEMORY_BASED: &[&str] = &["lwr", "lwpls"];
+
 /// Everything needed to build a learner.
 pub struct Spec<'a> {
     pub algo: &'a str,

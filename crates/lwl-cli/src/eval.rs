@@ -59,9 +59,11 @@ pub struct EvalArgs {
     /// Set norm_in / norm_out from the training data's standard deviations.
     #[arg(long)]
     pub normalize: bool,
-    /// Presentation order of a fixed training set.
-    #[arg(long, value_enum, default_value = "shuffle")]
-    pub order: Order,
+    /// Presentation order of a fixed training set (default: shuffle; temporal for the
+    /// memory-based lwr and lwpls, whose blocked cross-validation reads storage order as
+    /// time and whose predictions do not depend on the order).
+    #[arg(long, value_enum)]
+    pub order: Option<Order>,
     /// Seed of every random choice (data, order, model).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -81,6 +83,16 @@ pub struct EvalArgs {
 }
 
 impl EvalArgs {
+    /// The presentation order: `--order`, else temporal for the memory-based learners
+    /// and shuffled for the others.
+    pub fn resolved_order(&self) -> Order {
+        self.order.unwrap_or(if algos::MEMORY_BASED.contains(&self.algo.as_str()) {
+            Order::Temporal
+        } else {
+            Order::Shuffle
+        })
+    }
+
     /// LWPR on a built-in cross data set: a fixed set of `points` × `epochs`, or a stream
     /// of `stream` points; everything else at its default.
     pub fn lwpr_cross(dataset: &str, seed: u64, sets: Vec<(String, String)>) -> EvalArgs {
@@ -96,7 +108,7 @@ impl EvalArgs {
             inputs: vec![],
             irrelevant: 0,
             normalize: false,
-            order: Order::Shuffle,
+            order: Some(Order::Shuffle),
             seed,
             sets,
             checkpoints: 20,
@@ -244,7 +256,11 @@ pub fn problem(args: &EvalArgs) -> Result<Problem> {
                     CROSS_IRRELEVANT_SD,
                     &mut noise_rng,
                 );
-                TrainSource::Fixed { data, epochs: args.epochs.unwrap_or(20), order: args.order }
+                TrainSource::Fixed {
+                    data,
+                    epochs: args.epochs.unwrap_or(20),
+                    order: args.resolved_order(),
+                }
             }
         };
         return Ok(Problem { name: name.clone(), train, test });
@@ -281,7 +297,7 @@ pub fn problem(args: &EvalArgs) -> Result<Problem> {
         train: TrainSource::Fixed {
             data: train,
             epochs: args.epochs.unwrap_or(1),
-            order: args.order,
+            order: args.resolved_order(),
         },
         test,
     })
@@ -425,7 +441,7 @@ pub fn evaluate_model(args: &EvalArgs) -> Result<(Report, lwl::io::Model)> {
         seed: args.seed,
         n_in: problem.n_in(),
         n_out: problem.n_out(),
-        order: matches!(problem.train, TrainSource::Fixed { .. }).then_some(args.order),
+        order: matches!(problem.train, TrainSource::Fixed { .. }).then_some(args.resolved_order()),
         irrelevant: args.irrelevant,
         normalize: args.normalize,
         params: args.sets.clone(),

@@ -19,7 +19,9 @@
 //! worse than the best so far, since wider kernels only cost more once the error rises.
 
 use crate::error::{Error, Result};
-use crate::local_model::{FitInfo, LocalFit, LocalModel, block_out};
+use crate::local_model::{
+    FitInfo, LocalFit, LocalModel, block_out, fold_of, fold_range, range_out,
+};
 use crate::memory::Neighbour;
 use rand::SeedableRng;
 use rand::seq::index::sample;
@@ -84,6 +86,7 @@ pub fn loo_predictions<F: LocalFit>(
     let cols = model.columns();
     let (inputs, outputs) = (cols.inputs(), cols.outputs());
     let scale: Vec<f64> = inputs.iter().map(|&c| model.column_scale(c)).collect();
+    let p = model.params();
     points
         .par_iter()
         .map_init(Vec::<Neighbour>::new, |nb, &i| {
@@ -92,8 +95,17 @@ pub fn loo_predictions<F: LocalFit>(
             model.neighbours(inputs, &scale, &query, h, nb);
             let ctx = model.context(inputs, outputs, &scale, h);
             let mut out = vec![0.0; outputs.len()];
-            let block = model.params().loo_block;
-            let info = if block == 0 {
+            let (n, folds, block) = (model.memory().len(), p.cv_folds, p.loo_block);
+            let info = if folds >= 2 {
+                range_out(
+                    fit,
+                    &ctx,
+                    nb,
+                    fold_range(n, folds, fold_of(n, folds, i)),
+                    &query,
+                    &mut out,
+                )
+            } else if block == 0 {
                 fit.loo(&ctx, nb, i, &query, &mut out)
             } else {
                 block_out(fit, &ctx, nb, i, block, &query, &mut out)

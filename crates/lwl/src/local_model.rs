@@ -107,7 +107,36 @@ pub fn block_out<F: LocalFit + ?Sized>(
     query: &[f64],
     out: &mut [f64],
 ) -> FitInfo {
-    let (lo, hi) = (i.saturating_sub(block), i.saturating_add(block));
+    let hi = i.saturating_add(block).min(ctx.memory.len().saturating_sub(1));
+    range_out(fit, ctx, nb, i.saturating_sub(block)..=hi, query, out)
+}
+
+/// The stored positions of cross-validation fold `fold` of `k` over `n` samples: the
+/// contiguous segment of the `i` with `⌊i·k/n⌋ = fold`. Folds differ in size by at most
+/// one sample.
+pub fn fold_range(n: usize, k: usize, fold: usize) -> std::ops::RangeInclusive<usize> {
+    let lo = (fold * n).div_ceil(k);
+    let hi = ((fold + 1) * n).div_ceil(k);
+    lo..=hi.saturating_sub(1)
+}
+
+/// The fold (of `k` over `n` samples) holding stored position `i`.
+pub fn fold_of(n: usize, k: usize, i: usize) -> usize {
+    i * k / n
+}
+
+/// Refit at `query` without the samples stored at the positions `left_out` (an explicit
+/// refit on the remaining neighbours). Without neighbours left, the prediction is the mean
+/// of the stored outputs outside `left_out`.
+pub fn range_out<F: LocalFit + ?Sized>(
+    fit: &F,
+    ctx: &FitContext<'_>,
+    nb: &[Neighbour],
+    left_out: std::ops::RangeInclusive<usize>,
+    query: &[f64],
+    out: &mut [f64],
+) -> FitInfo {
+    let (lo, hi) = (*left_out.start(), *left_out.end());
     let rest: Vec<Neighbour> =
         nb.iter().copied().filter(|n| n.index < lo || n.index > hi).collect();
     if rest.is_empty() {

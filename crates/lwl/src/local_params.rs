@@ -38,10 +38,15 @@ impl IndexMode {
     }
 }
 
-/// The default bandwidth grid: `h = 2^(k/2)` for `k = −4..=24` (0.25 … 4096), i.e. kernel
-/// widths from 2 down to 1/64 input standard deviations in steps of √2.
+/// Default of [`LocalParams::cv_folds`].
+pub const DEFAULT_CV_FOLDS: usize = 10;
+
+/// The default bandwidth grid: `h = 2^(k/2)` for `k = −10..=24` (1/32 … 4096), i.e. kernel
+/// widths from 5.7 down to 1/64 input standard deviations in steps of √2. The wide end
+/// matters for data that fill their space thinly (arm7: 21 inputs, blocked
+/// cross-validation picks h ≈ 0.1-0.25).
 pub fn default_h_grid() -> Vec<f64> {
-    (-4..=24).map(|k| 2f64.powf(k as f64 / 2.0)).collect()
+    (-10..=24).map(|k| 2f64.powf(k as f64 / 2.0)).collect()
 }
 
 /// Parameters of a memory-based learner, with the names `--set` and Python use.
@@ -52,10 +57,11 @@ pub fn default_h_grid() -> Vec<f64> {
 /// | `kernel` | `gaussian` | `gaussian` (`exp(−q/2)`) or `bisquare` |
 /// | `cutoff` | 1e-4 | samples with weight ≤ cutoff are ignored (0: use all) |
 /// | `ridge` | 1 | ridge on the local slopes, as a virtual weight (LWR only) |
-/// | `h_grid` | `2^(k/2)`, k = −4..24 | candidate `h` of the leave-one-out search |
+/// | `h_grid` | `2^(k/2)`, k = −10..24 | candidate `h` of the cross-validation search |
 /// | `loo` | true | select `h` by leave-one-out in `finish_training` |
 /// | `loo_points` | 2000 | leave-one-out residuals at a seeded subset this large (0: all) |
-/// | `loo_block` | 0 | also leave out the samples stored within ± this many positions (time series) |
+/// | `cv_folds` | 10 | blocked cross-validation: cut the stored record into this many contiguous segments (storage order) and predict each residual from the other segments; 0 or 1: leave-one-out |
+/// | `loo_block` | 0 | with `cv_folds` ≤ 1: also leave out the samples stored within ± this many positions |
 /// | `loo_descent` | 0 | steps of gradient descent on every diagonal coefficient of `D` after the `h` search |
 /// | `index` | `auto` | `auto`, `tree` or `brute` |
 /// | `seed` | 0 | seed of the leave-one-out subset |
@@ -89,8 +95,15 @@ pub struct LocalParams {
     pub loo: bool,
     /// Size of the leave-one-out subset (0: every stored sample).
     pub loo_points: usize,
-    /// Half-width of the block of storage positions left out with each sample (0: plain
-    /// leave-one-out). Samples recorded in temporal order have near-copies next to them,
+    /// Blocked cross-validation folds: the stored record, in storage order, is cut into
+    /// this many contiguous segments, and each residual of the search is predicted from the
+    /// samples outside its own segment. On data recorded along a trajectory this is the
+    /// cross-validation that generalises to a new trajectory; on samples in random order
+    /// it is plain k-fold cross-validation. 0 or 1: leave-one-out (with `loo_block`).
+    #[serde(default)]
+    pub cv_folds: usize,
+    /// With `cv_folds` ≤ 1: half-width of the block of storage positions left out with
+    /// each sample (0: plain leave-one-out). Samples recorded in temporal order have near-copies next to them,
     /// which makes plain leave-one-out choose far too narrow kernels.
     pub loo_block: usize,
     /// Steps of leave-one-out gradient descent on all diagonal coefficients of `D`
@@ -114,6 +127,7 @@ const KEYS: &[&str] = &[
     "h_grid",
     "loo",
     "loo_points",
+    "cv_folds",
     "loo_block",
     "loo_descent",
     "index",
@@ -135,6 +149,7 @@ impl LocalParams {
             h_grid: default_h_grid(),
             loo: true,
             loo_points: 2000,
+            cv_folds: DEFAULT_CV_FOLDS,
             loo_block: 0,
             loo_descent: 0,
             index: IndexMode::Auto,
@@ -177,6 +192,11 @@ impl LocalParams {
     /// Sets the leave-one-out subset size (0: all samples).
     pub fn loo_points(mut self, n: usize) -> Self {
         self.loo_points = n;
+        self
+    }
+    /// Sets the number of contiguous cross-validation folds (0 or 1: leave-one-out).
+    pub fn cv_folds(mut self, k: usize) -> Self {
+        self.cv_folds = k;
         self
     }
     /// Sets the half-width of the left-out block (0: leave one out).
@@ -265,6 +285,7 @@ impl LocalParams {
             "h_grid" => self.h_grid = parse::f64_list(key, value)?,
             "loo" => self.loo = parse::bool_value(key, value)?,
             "loo_points" => self.loo_points = parse::usize_value(key, value)?,
+            "cv_folds" => self.cv_folds = parse::usize_value(key, value)?,
             "loo_block" => self.loo_block = parse::usize_value(key, value)?,
             "loo_descent" => self.loo_descent = parse::usize_value(key, value)?,
             "index" => {

@@ -18,7 +18,8 @@ use crate::local_model::{FitContext, FitInfo, LocalFit, LocalModel};
 use crate::local_params::LocalParams;
 use crate::lwr::forward_builders;
 use crate::memory::{Columns, Neighbour};
-use crate::projection::{Method, Stop, fit_ridge};
+use crate::projection::{Method, ProjectionModel, Stop, Workspace, fit_into};
+use std::cell::RefCell;
 
 /// Parameters of [`Lwpls`]: the shared [`LocalParams`] plus `phi` (default 0.5) and
 /// `n_projections` (default 0: use the stop rule). `ridge` shrinks each projection's
@@ -56,7 +57,7 @@ impl LwplsParams {
     }
 
     forward_builders!(h: f64, kernel: crate::Kernel, cutoff: f64, ridge: f64, h_grid: Vec<f64>,
-        loo: bool, loo_points: usize, loo_block: usize, loo_descent: usize, index: crate::local_params::IndexMode, seed: u64,
+        loo: bool, loo_points: usize, cv_folds: usize, loo_block: usize, loo_descent: usize, index: crate::local_params::IndexMode, seed: u64,
         norm_in: Vec<f64>, norm_out: Vec<f64>);
 
     /// Sets `phi`.
@@ -133,6 +134,23 @@ pub struct LwplsFit {
     pub n_projections: usize,
 }
 
+/// Per-thread buffers of the LWPLS fit, so that `predict(&self)` allocates only while they
+/// grow to the largest neighbourhood seen.
+#[derive(Default)]
+struct Scratch {
+    xs: Vec<f64>,
+    w: Vec<f64>,
+    ys: Vec<f64>,
+    zq: Vec<f64>,
+    grad: Vec<f64>,
+    pls: ProjectionModel,
+    ws: Workspace,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+}
+
 impl LocalFit for LwplsFit {
     fn fit(
         &self,
@@ -142,18 +160,33 @@ impl LocalFit for LwplsFit {
         out: &mut [f64],
         slope: Option<&mut [f64]>,
     ) -> FitInfo {
+        SCRATCH.with(|s| self.fit_with(&mut s.borrow_mut(), ctx, nb, query, out, slope))
+    }
+}
+
+impl LwplsFit {
+    fn fit_with(
+        &self,
+        sc: &mut Scratch,
+        ctx: &FitContext<'_>,
+        nb: &[Neighbour],
+        query: &[f64],
+        out: &mut [f64],
+        slope: Option<&mut [f64]>,
+    ) -> FitInfo {
         let n = ctx.inputs.len();
-        let mut xs = Vec::with_capacity(nb.len() * n);
-        let mut w = Vec::with_capacity(nb.len());
-        let mut ys = vec![0.0; nb.len()];
+        let Scratch { xs, w, ys, zq, grad, pls, ws } = sc;
+        xs.clear();
+        w.clear();
         for nbr in nb {
             let row = ctx.memory.row(nbr.index);
             xs.extend(ctx.inputs.iter().zip(ctx.scale).map(|(&c, &s)| row[c] * s));
             w.push(ctx.weight(nbr));
         }
+        ys.clear();
+        ys.resize(nb.len(), 0.0);
         let sum_w: f64 = w.iter().sum();
         let mut info = FitInfo { neighbours: nb.len(), sum_w, ..FitInfo::default() };
-        let zq: Vec<f64> = query.iter().zip(ctx.scale).map(|(q, s)| q * s).collect();
         let stop = if self.n_projections > 0 {
             Stop::Fixed(self.n_projections)
         } else {
@@ -168,12 +201,17 @@ impl LocalFit for LwplsFit {
             // LWR's ridge (a virtual weight on slopes in kernel widths) along each unit
             // direction in σ units: penalty ridge·β²/h.
             let ridge = ctx.params.ridge / ctx.h;
-            match fit_ridge(Method::Pls, &xs, n, &ys, Some(&w), stop, 0.0, ridge) {
-                Ok(m) => {
-                    out[r] = m.predict(&zq);
-                    r_total += m.n_projections() as f64;
+            match fit_into(pls, ws, Method::Pls, xs, n, ys, Some(w), stop, 0.0, ridge) {
+                Ok(()) => {
+                    zq.clear();
+                    zq.extend(query.iter().zip(ctx.scale).map(|(q, s)| q * s));
+                    out[r] = pls.predict_in_place(zq, n);
+                    r_total += pls.n_projections() as f64;
                     if let Some(s) = slope.as_deref_mut() {
-                        for (j, g) in m.slope().iter().enumerate() {
+                        grad.clear();
+                        grad.resize(n, 0.0);
+                        pls.slope_into(grad);
+                        for (j, g) in grad.iter().enumerate() {
                             s[r * n + j] = g * ctx.scale[j];
                         }
                     }

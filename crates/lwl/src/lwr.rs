@@ -80,7 +80,7 @@ impl LwrParams {
     }
 
     forward_builders!(h: f64, kernel: crate::Kernel, cutoff: f64, ridge: f64, h_grid: Vec<f64>,
-        loo: bool, loo_points: usize, loo_block: usize, loo_descent: usize, index: crate::local_params::IndexMode, seed: u64,
+        loo: bool, loo_points: usize, cv_folds: usize, loo_block: usize, loo_descent: usize, index: crate::local_params::IndexMode, seed: u64,
         norm_in: Vec<f64>, norm_out: Vec<f64>);
 
     /// Validates the parameters.

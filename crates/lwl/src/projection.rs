@@ -79,7 +79,7 @@ pub enum Stop {
 /// let m = fit(Method::Pls, &x, 2, &y, None, Stop::Fixed(2), 4.0).unwrap();
 /// assert!((m.predict(&[3.0, 1.0]) - 5.0).abs() < 1e-12);
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ProjectionModel {
     n: usize,
     x_mean: Vec<f64>,
@@ -88,6 +88,20 @@ pub struct ProjectionModel {
     p: Vec<f64>,
     beta: Vec<f64>,
     sse: Vec<f64>,
+}
+
+/// Reusable buffers of a fit: [`fit_into`] with the same workspace and model allocates
+/// only while its buffers grow to the largest problem seen (LWPLS fits one model per query).
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    w: Vec<f64>,
+    z: Vec<f64>,
+    res: Vec<f64>,
+    u: Vec<f64>,
+    s: Vec<f64>,
+    m: Vec<f64>,
+    p: Vec<f64>,
+    sigma: Vec<f64>,
 }
 
 /// Fits `method` to row-major `x` (`n` columns) and `y`, with optional non-negative
@@ -116,6 +130,35 @@ pub fn fit_ridge(
     power: f64,
     ridge: f64,
 ) -> Result<ProjectionModel> {
+    let mut model = ProjectionModel::default();
+    fit_into(&mut model, &mut Workspace::default(), method, x, n, y, weights, stop, power, ridge)?;
+    Ok(model)
+}
+
+/// [`fit_ridge`] into an existing `model`, with the buffers of `ws`: the same result, bit
+/// for bit, without allocating once the buffers are large enough. On error (checked before
+/// anything is written) `model` is unchanged.
+///
+/// ```
+/// use lwl::projection::{fit_into, fit_ridge, Method, ProjectionModel, Stop, Workspace};
+/// let x = [1.0, 0.0, 0.0, 1.0, 1.0, 1.0, -1.0, 2.0];
+/// let y = [2.0, -1.0, 1.0, -4.0];
+/// let (mut m, mut ws) = (ProjectionModel::default(), Workspace::default());
+/// fit_into(&mut m, &mut ws, Method::Pls, &x, 2, &y, None, Stop::Fixed(1), 4.0, 0.1).unwrap();
+/// assert_eq!(m, fit_ridge(Method::Pls, &x, 2, &y, None, Stop::Fixed(1), 4.0, 0.1).unwrap());
+/// ```
+pub fn fit_into(
+    model: &mut ProjectionModel,
+    ws: &mut Workspace,
+    method: Method,
+    x: &[f64],
+    n: usize,
+    y: &[f64],
+    weights: Option<&[f64]>,
+    stop: Stop,
+    power: f64,
+    ridge: f64,
+) -> Result<()> {
     let rows = y.len();
     if rows == 0 || n == 0 {
         return Err(Error::Empty("projection regression needs samples and inputs".into()));
@@ -145,39 +188,51 @@ pub fn fit_ridge(
             (max, Some(phi))
         }
     };
-    let w = |k: usize| weights.map_or(1.0, |w| w[k]);
-    let sw: f64 = (0..rows).map(w).sum();
+    let sw: f64 = weights.map_or(rows as f64, |w| w.iter().sum());
     if !(sw > 0.0) {
         return Err(Error::Empty("all sample weights are zero".into()));
     }
-    let mut x_mean = vec![0.0; n];
+    let Workspace { w, z, res, u, s, m, p, sigma } = ws;
+    w.clear();
+    match weights {
+        Some(v) => w.extend_from_slice(v),
+        None => w.resize(rows, 1.0),
+    }
+    let w = &w[..];
+    model.n = n;
+    model.x_mean.clear();
+    model.x_mean.resize(n, 0.0);
     let mut y_mean = 0.0;
     for k in 0..rows {
         for j in 0..n {
-            x_mean[j] += w(k) * x[k * n + j];
+            model.x_mean[j] += w[k] * x[k * n + j];
         }
-        y_mean += w(k) * y[k];
+        y_mean += w[k] * y[k];
     }
-    x_mean.iter_mut().for_each(|v| *v /= sw);
+    model.x_mean.iter_mut().for_each(|v| *v /= sw);
     y_mean /= sw;
-    let mut z: Vec<f64> = (0..rows * n).map(|i| x[i] - x_mean[i % n]).collect();
-    let mut res: Vec<f64> = y.iter().map(|v| v - y_mean).collect();
-    let wss = |r: &[f64]| (0..rows).map(|k| w(k) * r[k] * r[k]).sum::<f64>();
-    let total_var: f64 = (0..rows * n).map(|i| w(i / n) * z[i] * z[i]).sum();
-    let mut model = ProjectionModel {
-        n,
-        x_mean,
-        y_mean,
-        u: Vec::new(),
-        p: Vec::new(),
-        beta: Vec::new(),
-        sse: vec![wss(&res)],
-    };
-    let mut u = vec![0.0; n];
-    let mut s = vec![0.0; rows];
-    let mut m = vec![0.0; n * n];
+    model.y_mean = y_mean;
+    z.clear();
+    z.extend((0..rows * n).map(|i| x[i] - model.x_mean[i % n]));
+    res.clear();
+    res.extend(y.iter().map(|v| v - y_mean));
+    let wss = |r: &[f64]| (0..rows).map(|k| w[k] * r[k] * r[k]).sum::<f64>();
+    let total_var: f64 = (0..rows * n).map(|i| w[i / n] * z[i] * z[i]).sum();
+    model.u.clear();
+    model.p.clear();
+    model.beta.clear();
+    model.sse.clear();
+    model.sse.push(wss(res));
+    u.clear();
+    u.resize(n, 0.0);
+    s.clear();
+    s.resize(rows, 0.0);
+    m.clear();
+    m.resize(n * n, 0.0);
+    p.clear();
+    p.resize(n, 0.0);
     for i in 0..max.min(n) {
-        direction(method, &z, n, &res, &w, power, &mut u, &mut m);
+        direction(method, z, n, res, w, power, u, m, sigma);
         let norm = u.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(norm > 0.0) {
             break;
@@ -186,12 +241,12 @@ pub fn fit_ridge(
         for k in 0..rows {
             s[k] = (0..n).map(|j| z[k * n + j] * u[j]).sum();
         }
-        let sws = wss(&s);
+        let sws = wss(s);
         if !(sws > 1e-14 * total_var) {
             break;
         }
-        let beta = (0..rows).map(|k| w(k) * s[k] * res[k]).sum::<f64>() / (sws + ridge);
-        let sse_new: f64 = (0..rows).map(|k| w(k) * (res[k] - s[k] * beta).powi(2)).sum();
+        let beta = (0..rows).map(|k| w[k] * s[k] * res[k]).sum::<f64>() / (sws + ridge);
+        let sse_new: f64 = (0..rows).map(|k| w[k] * (res[k] - s[k] * beta).powi(2)).sum();
         let sse_old = *model.sse.last().unwrap_or(&0.0);
         if let Some(phi) = phi
             && i > 0
@@ -199,10 +254,10 @@ pub fn fit_ridge(
         {
             break;
         }
-        let mut p = vec![0.0; n];
+        p.iter_mut().for_each(|v| *v = 0.0);
         for k in 0..rows {
             for j in 0..n {
-                p[j] += w(k) * s[k] * z[k * n + j];
+                p[j] += w[k] * s[k] * z[k * n + j];
             }
         }
         p.iter_mut().for_each(|v| *v /= sws);
@@ -212,15 +267,15 @@ pub fn fit_ridge(
                 z[k * n + j] -= s[k] * p[j];
             }
         }
-        model.u.extend_from_slice(&u);
-        model.p.extend_from_slice(&p);
+        model.u.extend_from_slice(u);
+        model.p.extend_from_slice(p);
         model.beta.push(beta);
         model.sse.push(sse_new);
         if sse_new == 0.0 {
             break;
         }
     }
-    Ok(model)
+    Ok(())
 }
 
 /// The unnormalised direction of the next projection into `u`.
@@ -229,33 +284,33 @@ fn direction(
     z: &[f64],
     n: usize,
     res: &[f64],
-    w: &dyn Fn(usize) -> f64,
+    w: &[f64],
     power: f64,
     u: &mut [f64],
     m: &mut [f64],
+    sigma: &mut Vec<f64>,
 ) {
     let rows = res.len();
     if method == Method::Pls {
         u.iter_mut().for_each(|v| *v = 0.0);
         for k in 0..rows {
             for j in 0..n {
-                u[j] += w(k) * z[k * n + j] * res[k];
+                u[j] += w[k] * z[k * n + j] * res[k];
             }
         }
         return;
     }
     // CPR1 spheres by the per-input standard deviation of Z.
-    let sigma: Vec<f64> = if method == Method::Cpr1 {
-        let sw: f64 = (0..rows).map(w).sum();
-        (0..n)
-            .map(|j| {
-                let v = (0..rows).map(|k| w(k) * z[k * n + j].powi(2)).sum::<f64>() / sw;
-                if v > 0.0 { v.sqrt() } else { 1.0 }
-            })
-            .collect()
+    sigma.clear();
+    if method == Method::Cpr1 {
+        let sw: f64 = w.iter().sum();
+        sigma.extend((0..n).map(|j| {
+            let v = (0..rows).map(|k| w[k] * z[k * n + j].powi(2)).sum::<f64>() / sw;
+            if v > 0.0 { v.sqrt() } else { 1.0 }
+        }));
     } else {
-        vec![1.0; n]
-    };
+        sigma.resize(n, 1.0);
+    }
     m.iter_mut().for_each(|v| *v = 0.0);
     for k in 0..rows {
         let zk = &z[k * n..(k + 1) * n];
@@ -266,7 +321,7 @@ fn direction(
             Method::Cpr1 => (res[k].abs() / norm).powf(power),
             _ => (res[k].abs() / norm).powf(power) / norm,
         };
-        let f = w(k) * t * t;
+        let f = w[k] * t * t;
         if f == 0.0 || !f.is_finite() {
             continue;
         }
@@ -283,7 +338,7 @@ fn direction(
         }
     }
     leading_eigenvector(m, n, u);
-    for (v, s) in u.iter_mut().zip(&sigma) {
+    for (v, s) in u.iter_mut().zip(sigma.iter()) {
         *v /= s;
     }
 }
@@ -330,8 +385,17 @@ impl ProjectionModel {
             heap = vec![0.0; self.n];
             &mut heap
         };
-        for (zj, (xj, mj)) in z.iter_mut().zip(x.iter().zip(&self.x_mean)) {
-            *zj = xj - mj;
+        for (zj, xj) in z.iter_mut().zip(x) {
+            *zj = *xj;
+        }
+        self.predict_in_place(z, k)
+    }
+
+    /// Prediction with the first `k` projections from `z`, which holds the query on entry
+    /// and is used as scratch (no allocation for any input dimension).
+    pub fn predict_in_place(&self, z: &mut [f64], k: usize) -> f64 {
+        for (zj, mj) in z.iter_mut().zip(&self.x_mean) {
+            *zj -= mj;
         }
         let mut y = self.y_mean;
         for i in 0..k.min(self.n_projections()) {
@@ -347,13 +411,24 @@ impl ProjectionModel {
 
     /// The slope of the (affine) prediction, `∂ŷ/∂x`.
     pub fn slope(&self) -> Vec<f64> {
-        let base = self.predict(&self.x_mean);
-        (0..self.n)
-            .map(|j| {
-                let mut x = self.x_mean.clone();
-                x[j] += 1.0;
-                self.predict(&x) - base
-            })
-            .collect()
+        let mut g = vec![0.0; self.n];
+        self.slope_into(&mut g);
+        g
+    }
+
+    /// [`ProjectionModel::slope`] into `g` (length `n_in`), without allocating: with
+    /// `s_i = u_iᵀz_i`, `z_{i+1} = z_i − s_i p_i` and `ŷ = ȳ + Σ β_i s_i`, the gradient
+    /// with respect to `z_i` obeys `a_i = β_i u_i + a_{i+1} − u_i (p_iᵀ a_{i+1})`,
+    /// `a_k = 0`, and the slope is `a_0` (reverse accumulation through the deflations).
+    pub fn slope_into(&self, g: &mut [f64]) {
+        let n = self.n;
+        g.iter_mut().for_each(|v| *v = 0.0);
+        for i in (0..self.n_projections()).rev() {
+            let (u, p) = (self.direction(i), &self.p[i * n..(i + 1) * n]);
+            let pa: f64 = p.iter().zip(g.iter()).map(|(a, b)| a * b).sum();
+            for (gj, uj) in g.iter_mut().zip(u) {
+                *gj += (self.beta[i] - pa) * uj;
+            }
+        }
     }
 }
