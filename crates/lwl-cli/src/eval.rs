@@ -535,3 +535,21 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_learners_store_csv_rows_in_file_order_unless_told_otherwise() {
+        let mut args = EvalArgs::lwpr_cross("cross2d", 1, vec![]);
+        args.order = None;
+        assert_eq!(args.resolved_order(), Order::Shuffle);
+        for algo in ["lwr", "lwpls"] {
+            args.algo = algo.into();
+            assert_eq!(args.resolved_order(), Order::Temporal);
+        }
+        args.order = Some(Order::Shuffle);
+        assert_eq!(args.resolved_order(), Order::Shuffle);
+    }
+}

@@ -131,6 +131,7 @@ fn items<L: MemoryLearner>(p: &L::Params) -> Vec<(&'static str, ParamValue)> {
         ("h_grid", List(l.h_grid.clone())),
         ("loo", Bool(l.loo)),
         ("loo_points", Int(l.loo_points)),
+        ("cv_folds", Int(l.cv_folds)),
         ("loo_block", Int(l.loo_block)),
         ("loo_descent", Int(l.loo_descent)),
         ("index", Text(index_name(l.index).into())),
@@ -403,7 +404,7 @@ memory_class! {
     ///
     /// ``LWR(n_in, n_out, **params)`` with the parameters of the Rust ``LwrParams``
     /// (``h``, ``kernel``, ``cutoff``, ``ridge``, ``h_grid``, ``loo``, ``loo_points``,
-    /// ``loo_block``, ``loo_descent``, ``index``, ``seed``, ``norm_in``, ``norm_out``).
+    /// ``cv_folds``, ``loo_block``, ``loo_descent``, ``index``, ``seed``, ``norm_in``, ``norm_out``).
     /// ``update`` stores samples (and returns None); call ``finish_training`` before
     /// predicting for the selected bandwidth and the index.
     LWR, "LWR", Memorised<Lwr>

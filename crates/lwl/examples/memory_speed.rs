@@ -1,7 +1,11 @@
 //! Query speed of LWR over the memory: k-d tree versus brute force, one thread versus a
 //! parallel batch, for several memory sizes and input dimensions.
 //!
-//! `cargo run --release -p lwl --example memory_speed [-- --quick]`
+//! `nice -n 19 cargo run --release -p lwl --example memory_speed [-- --quick] [-- --dims 2,5,8,21]`
+//!
+//! Batch prediction runs on a rayon pool of exactly 2 threads (`--threads T` to change),
+//! single-thread columns on the calling thread. The header prints the load average, since
+//! on a shared machine the timings are only as good as the idle cores.
 //!
 //! Data: inputs uniform on `[-1, 1]^d`, `y = sin(Σ x)`; queries are fresh uniform points.
 //! For each `(d, N)`, `h` is set so that a query has about 50 neighbours above the cutoff
@@ -79,9 +83,28 @@ fn time_batch(m: &Lwr, queries: &[f64], d: usize) -> f64 {
     median(reps)
 }
 
+/// The value after `--name`, if given.
+fn arg(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1).cloned())
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let sizes: &[usize] = if quick { &[500, 20_000] } else { &[500, 20_000, 45_000] };
+    let dims: Vec<usize> = arg("--dims")
+        .map(|s| s.split(',').map(|d| d.trim().parse().expect("--dims: integers")).collect())
+        .unwrap_or_else(|| vec![2, 21]);
+    let threads: usize = arg("--threads").map_or(2, |t| t.parse().expect("--threads: integer"));
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().expect("first pool");
+    let command: Vec<String> = std::env::args().skip(1).collect();
+    println!("cargo run --release -p lwl --example memory_speed -- {}", command.join(" "));
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "load average at start: {} (on {} cores)",
+        load.split_whitespace().take(3).collect::<Vec<_>>().join(" "),
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
     println!(
         "{:>3} {:>6} {:>9} {:>6} | {:>10} {:>10} | {:>10} {:>10}   (µs/prediction, median of 3; {} threads)",
         "d",
@@ -94,7 +117,7 @@ fn main() {
         "brute batch",
         rayon::current_num_threads()
     );
-    for &d in &[2usize, 5, 8, 21] {
+    for &d in &dims {
         for &n in sizes {
             let mut rng = Pcg64::seed_from_u64(42 + d as u64);
             let n_q = if d > 8 { 300 } else { 2000 };
@@ -111,9 +134,8 @@ fn main() {
             let t1 = time_single(&tree, &queries, d, false);
             let b1 = time_single(&tree, &queries, d, true);
             let tb = time_batch(&tree, &queries, d);
-            let mut brute = tree.clone();
             // Same memory without an index: rebuild with IndexMode::Brute.
-            brute = {
+            let brute = {
                 let mut m = LwrParams::new(d, 1)
                     .h(h)
                     .loo(false)
@@ -126,7 +148,6 @@ fn main() {
                     m.learn(&r[..d], &r[d..]).expect("finite");
                 }
                 m.finish_training().expect("non-empty");
-                let _ = brute;
                 m
             };
             let bb = time_batch(&brute, &queries, d);
@@ -136,4 +157,9 @@ fn main() {
             );
         }
     }
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "load average at end: {}",
+        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+    );
 }

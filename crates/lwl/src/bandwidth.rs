@@ -1,22 +1,30 @@
-//! Leave-one-out selection of the metric scale `h` of `D = h·diag(1/σ²)` (overview paper,
-//! eq. 3).
+//! Cross-validation selection of the metric scale `h` of `D = h·diag(1/σ²)` (overview
+//! paper, eq. 3).
 //!
-//! For every candidate `h` (largest first, i.e. narrowest kernels first) and every
-//! sample `i` of the leave-one-out set, the learner predicts `y_i` at `x_i` from all other
-//! samples ([`LocalFit::loo`]: LWR uses the exact closed form, LWPLS refits); the
-//! candidate with the smallest leave-one-out error wins. The error is the normalised
+//! For every candidate `h` (smallest first, i.e. widest kernels first) and every
+//! sample `i` of the validation set, the learner predicts `y_i` at `x_i` without sample
+//! `i`; the candidate with the smallest error wins. The error is the normalised
 //! `Σ_i (y_i − ŷ_{−i})² / Σ_i (y_i − ȳ)²`, averaged over outputs, so vector outputs of
 //! different scales count alike. Samples are processed in parallel (rayon).
 //!
-//! Data recorded along a trajectory have near-copies of every sample at the neighbouring
-//! storage positions, and plain leave-one-out then favours kernels so narrow that they
-//! only interpolate between those copies. `loo_block = b` leaves out the samples stored at
-//! positions `i−b ..= i+b` together with `i` (leave-a-block-out, by explicit refits).
+//! What is left out with sample `i`:
+//!
+//! * `cv_folds = k ≥ 2` (the default, 10): its whole *fold*, the contiguous segment of
+//!   storage positions `j` with `⌊j·k/N⌋ = ⌊i·k/N⌋` (blocked k-fold cross-validation, by
+//!   explicit refits). Data recorded along a trajectory have near-copies of every sample
+//!   at the neighbouring positions, and the two schemes below then favour
+//!   kernels so narrow that they only interpolate between those copies; a left-out
+//!   segment of the record plays the part of a new trajectory. On samples in random
+//!   order it is ordinary k-fold cross-validation.
+//! * `cv_folds ≤ 1`, `loo_block = 0`: only itself (leave-one-out; LWR's exact closed
+//!   form, [`LocalFit::loo`]);
+//! * `cv_folds ≤ 1`, `loo_block = b`: the samples stored at positions `i−b ..= i+b`
+//!   (leave-a-block-out, by explicit refits).
 //!
 //! Two economies, both documented parameters: with more than `loo_points` samples, the
-//! residuals are taken at a seeded random subset (still predicting from every other
-//! sample); and the scan over the grid stops after [`PATIENCE`] consecutive candidates
-//! worse than the best so far, since wider kernels only cost more once the error rises.
+//! residuals are taken at a seeded random subset (each still predicted from every sample
+//! not left out with it); and the scan over the grid stops after [`PATIENCE`]
+//! consecutive candidates worse than the best so far.
 
 use crate::error::{Error, Result};
 use crate::local_model::{

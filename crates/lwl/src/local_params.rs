@@ -58,7 +58,7 @@ pub fn default_h_grid() -> Vec<f64> {
 /// | `cutoff` | 1e-4 | samples with weight ≤ cutoff are ignored (0: use all) |
 /// | `ridge` | 1 | ridge on the local slopes, as a virtual weight (LWR only) |
 /// | `h_grid` | `2^(k/2)`, k = −10..24 | candidate `h` of the cross-validation search |
-/// | `loo` | true | select `h` by leave-one-out in `finish_training` |
+/// | `loo` | true | select `h` by cross-validation (`cv_folds`) in `finish_training` |
 /// | `loo_points` | 2000 | leave-one-out residuals at a seeded subset this large (0: all) |
 /// | `cv_folds` | 10 | blocked cross-validation: cut the stored record into this many contiguous segments (storage order) and predict each residual from the other segments; 0 or 1: leave-one-out |
 /// | `loo_block` | 0 | with `cv_folds` ≤ 1: also leave out the samples stored within ± this many positions |

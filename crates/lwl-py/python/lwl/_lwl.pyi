@@ -234,6 +234,7 @@ class _Memory:
     h_grid: list[float]
     loo: bool
     loo_points: int
+    cv_folds: int
     loo_block: int
     loo_descent: int
     index: Literal["auto", "tree", "brute"]
@@ -280,6 +281,7 @@ class LWR(_Memory):
         h_grid: Union[Sequence[float], _ArrayLike] = ...,
         loo: bool = ...,
         loo_points: int = ...,
+        cv_folds: int = ...,
         loo_block: int = ...,
         loo_descent: int = ...,
         index: Literal["auto", "tree", "brute"] = ...,
@@ -311,6 +313,7 @@ class LWPLS(_Memory):
         h_grid: Union[Sequence[float], _ArrayLike] = ...,
         loo: bool = ...,
         loo_points: int = ...,
+        cv_folds: int = ...,
         loo_block: int = ...,
         loo_descent: int = ...,
         index: Literal["auto", "tree", "brute"] = ...,

@@ -365,6 +365,7 @@ class LWRRegressor(_MemoryRegressor):
         h_grid: Optional[Sequence[float]] = None,
         loo: bool = True,
         loo_points: int = 2000,
+        cv_folds: int = 10,
         loo_block: int = 0,
         loo_descent: int = 0,
         index: str = "auto",
@@ -379,6 +380,7 @@ class LWRRegressor(_MemoryRegressor):
         self.h_grid = h_grid
         self.loo = loo
         self.loo_points = loo_points
+        self.cv_folds = cv_folds
         self.loo_block = loo_block
         self.loo_descent = loo_descent
         self.index = index
@@ -413,6 +415,7 @@ class LWPLSRegressor(_MemoryRegressor):
         h_grid: Optional[Sequence[float]] = None,
         loo: bool = True,
         loo_points: int = 2000,
+        cv_folds: int = 10,
         loo_block: int = 0,
         loo_descent: int = 0,
         index: str = "auto",
@@ -429,6 +432,7 @@ class LWPLSRegressor(_MemoryRegressor):
         self.h_grid = h_grid
         self.loo = loo
         self.loo_points = loo_points
+        self.cv_folds = cv_folds
         self.loo_block = loo_block
         self.loo_descent = loo_descent
         self.index = index
