@@ -212,12 +212,20 @@ pub fn fit_into(
     model.x_mean.iter_mut().for_each(|v| *v /= sw);
     y_mean /= sw;
     model.y_mean = y_mean;
+    // Row by row (no per-element division: this runs once per output per LWPLS query).
     z.clear();
-    z.extend((0..rows * n).map(|i| x[i] - model.x_mean[i % n]));
+    for row in x.chunks_exact(n) {
+        z.extend(row.iter().zip(&model.x_mean).map(|(v, m)| v - m));
+    }
     res.clear();
     res.extend(y.iter().map(|v| v - y_mean));
     let wss = |r: &[f64]| (0..rows).map(|k| w[k] * r[k] * r[k]).sum::<f64>();
-    let total_var: f64 = (0..rows * n).map(|i| w[i / n] * z[i] * z[i]).sum();
+    let mut total_var = 0.0;
+    for (zk, &wk) in z.chunks_exact(n).zip(w) {
+        for v in zk {
+            total_var += wk * v * v;
+        }
+    }
     model.u.clear();
     model.p.clear();
     model.beta.clear();

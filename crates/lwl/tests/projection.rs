@@ -310,3 +310,46 @@ fn projection_ridge_shrinks_each_univariate_regression() {
         assert!((m.predict(&[3.0]) - (ym + slope * (3.0 - xm))).abs() < 1e-12);
     }
 }
+
+#[test]
+fn reverse_accumulated_slope_equals_differences_of_predictions() {
+    // The prediction is affine in x, so unit steps give the slope up to rounding; the
+    // reverse accumulation through the deflations must agree for every method and count.
+    let (x, y) = correlated_data(200, 5, 17);
+    for method in Method::ALL {
+        for k in 1..=5 {
+            let m = fit(method, &x, 5, &y, None, Stop::Fixed(k), 4.0).unwrap();
+            let base = [0.3, -0.2, 0.1, 0.5, -0.4];
+            let y0 = m.predict(&base);
+            let g = m.slope();
+            for j in 0..5 {
+                let mut xj = base;
+                xj[j] += 1.0;
+                let d = m.predict(&xj) - y0;
+                assert!((g[j] - d).abs() < 1e-10 * (1.0 + d.abs()), "{method:?} k {k}: {g:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn fit_into_reuses_its_buffers_and_matches_fit() {
+    use lwl::projection::{ProjectionModel, Workspace, fit_into};
+    let (x, y) = correlated_data(150, 4, 19);
+    let w: Vec<f64> = (0..150).map(|i| 0.1 + (i % 7) as f64).collect();
+    let (mut m, mut ws) = (ProjectionModel::default(), Workspace::default());
+    // A larger problem first, so the second fit runs in buffers that are too big.
+    let (xb, yb) = correlated_data(400, 4, 23);
+    fit_into(&mut m, &mut ws, Method::Cpr1, &xb, 4, &yb, None, Stop::Fixed(4), 4.0, 0.0).unwrap();
+    for method in Method::ALL {
+        let stop = Stop::Ratio { phi: 0.5, max: 4 };
+        fit_into(&mut m, &mut ws, method, &x, 4, &y, Some(&w), stop, 4.0, 0.3).unwrap();
+        let want = lwl::projection::fit_ridge(method, &x, 4, &y, Some(&w), stop, 4.0, 0.3).unwrap();
+        assert_eq!(m, want, "{method:?}");
+    }
+    let before = m.clone();
+    let bad =
+        fit_into(&mut m, &mut ws, Method::Pls, &x[..7], 4, &y, None, Stop::Fixed(1), 4.0, 0.0);
+    assert!(matches!(bad, Err(Error::DimensionMismatch { .. })));
+    assert_eq!(m, before);
+}
