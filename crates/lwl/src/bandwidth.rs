@@ -83,7 +83,8 @@ pub fn loo_subset(n: usize, max_points: usize, seed: u64) -> Vec<usize> {
     v
 }
 
-/// Leave-one-out prediction of every sample in `points` at metric scale `h`, row-major
+/// Cross-validation prediction (as `cv_folds` / `loo_block` say) of every sample in
+/// `points` at metric scale `h`, row-major
 /// (`points.len() × n_out`, normalised units), with the fit statistics.
 pub fn loo_predictions<F: LocalFit>(
     model: &LocalModel,
