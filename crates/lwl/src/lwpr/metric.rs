@@ -30,12 +30,29 @@ impl MetricScratch {
     }
 }
 
+/// Fraction of a projection's memory window `1/(1 − λ)` it must have seen before its
+/// leave-one-out statistics (and so the metric gradient) start — the reference library's
+/// rule; at the default `init_lambda = 0.999` that is 100 samples.
+const LOO_START_FRACTION: f64 = 0.1;
+
+/// Effective samples a projection must have seen, at forgetting factor `lambda`, before its
+/// leave-one-out statistics start: `0.1/(1 − λ)`, at least `n_in`. Without forgetting
+/// (`λ = 1`) there is no memory window (the reference's rule would never start): `n_in`,
+/// and then the summed stochastic gradient converges to the batch gradient
+/// (`tests/lwpr_metric_gradient.rs`), the young-field transient of `loo_statistics` being
+/// negligible.
+#[inline]
+pub(crate) fn loo_start(lambda: f64, n_in: usize) -> f64 {
+    let n = n_in as f64;
+    if lambda < 1.0 { (LOO_START_FRACTION / (1.0 - lambda)).max(n) } else { n }
+}
+
 /// Leverage above which a sample's leave-one-out residual is not trusted (the denominator
 /// `1 − w h` would blow it up); such a sample updates no statistics of that projection.
 const MAX_LEVERAGE: f64 = 0.99;
 /// Bounds of the IDBD log learning rates.
 const LOG_ALPHA_MIN: f64 = -10.0;
-/// Largest relative change of a diagonal entry of `M` in one step.
+/// Largest relative decrease of a diagonal entry of a *diagonal* `M` in one step.
 const MAX_RELATIVE_DIAGONAL_STEP: f64 = 0.3;
 const LOG_ALPHA_MAX: f64 = 10.0;
 
@@ -73,6 +90,18 @@ pub(crate) fn cost_gradient_wrt_direction(
 impl Field {
     /// Updates the leave-one-out statistics of every projection (Table 3) and returns the
     /// derivatives of the cost with respect to the weight of the current sample.
+    ///
+    /// `W` in these derivatives is Table 3's `W^(n+1)`, the symbol of Table 2: the field's
+    /// forgetting sum of *all* weights since its creation (`Field::w_sum`), while `E`, `H`,
+    /// `R` accumulate only from [`loo_start`] on — the reference library's combination. `J =
+    /// E/W` then counts the first samples of a field with zero error, a transient that leans
+    /// `∂J/∂w = (e_cv² − …)/W − E/W²` towards narrowing while the field is young and fades as
+    /// forgetting discounts those samples. That transient is what moves a field created much
+    /// wider than the data off the plateau where its leave-one-out cost hardly depends on its
+    /// size: on cross10d with `init_d = 0.25` the batch cost of the one global field is within
+    /// 1 % for `D` from `0.1 I` to `I` and *falls* slightly as the field widens for most
+    /// centres, so a gradient whose `W` matched `E` exactly (the sum of weights since the
+    /// statistics started, as before) kept one global field on 2 seeds in 3 (nMSE 1.0).
     fn loo_statistics(
         &mut self,
         w: f64,
@@ -84,6 +113,8 @@ impl Field {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
+        let start = loo_start(lam, n);
+        let big_w = self.w_sum;
         let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
         for r in 0..n_proj {
             let pj = &mut self.proj[r];
@@ -94,8 +125,7 @@ impl Field {
             let p_inv = 1.0 / pj.ss;
             let h = p_inv * s * s;
             let lev = w * h;
-            // Statistics start once the projection has seen more samples than inputs.
-            if pj.n_data <= n as f64 || lev >= MAX_LEVERAGE {
+            if pj.n_data <= start || lev >= MAX_LEVERAGE {
                 continue;
             }
             let one_minus = 1.0 - lev;
@@ -117,7 +147,6 @@ impl Field {
                 self.sum_e2 = lam * self.sum_e2 + w * e * e;
                 self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
             }
-            let big_w = pj.stat_w;
             let ps = p_inv * s;
             let inv_w = 1.0 / big_w;
             let mut dj =
@@ -174,7 +203,7 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        let pen_scale = w / self.proj[0].stat_w * p.penalty / n as f64;
+        let pen_scale = w / self.w_sum * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
         let rule = StepRule { meta: p.meta, meta_rate: p.meta_rate, max_step };
         if self.metric.is_diagonal() {
@@ -193,7 +222,7 @@ impl Field {
                     0.0
                 };
                 let h = if rule.meta { Some(&mut self.meta_h[i]) } else { None };
-                m[i] -= rule.step(g, g2, rule.diagonal_limit(mi), &mut self.alpha[i], h);
+                m[i] -= rule.step(g, g2, rule.diagonal_limit(mi), mi, &mut self.alpha[i], h);
             }
         } else {
             // Full metric, learned entries k ≤ l: ∂q/∂M_kl = 2 dx_l (M dx)_k,
@@ -228,8 +257,10 @@ impl Field {
                         0.0
                     };
                     let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
-                    let limit = if k == l { rule.diagonal_limit(m[idx]) } else { rule.max_step };
-                    let step = rule.step(g, g2, limit, &mut self.alpha[idx], h);
+                    // No relative cap here: in a full `M` a diagonal entry is not the width
+                    // along an axis, and narrowing the field along a direction that is not an
+                    // axis must lower some of them (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
+                    let step = rule.step(g, g2, rule.max_step, m[idx], &mut self.alpha[idx], h);
                     // The penalty terms of later entries must see M before this step.
                     buf.dq[idx] = step;
                 }
@@ -252,24 +283,46 @@ struct StepRule {
 }
 
 impl StepRule {
-    /// Step limit of a diagonal entry `M_kk`: besides `0.1·max|M|`, at most `30 %` of its
-    /// own size, so that a young field's noisy gradient cannot drive `M_kk` into the
-    /// stationary point `M_kk = 0` (an infinitely wide field whose gradient vanishes) in a
-    /// few steps.
+    /// Limit on the decrease of `|M_kk|` of a diagonal metric, where `M_kk = √D_kk` is the
+    /// inverse width along axis `k`: besides `0.1·max|M|`, at most `30 %` of itself, so that a
+    /// noisy gradient cannot drive `M_kk` into the stationary point `M_kk = 0` (a field
+    /// infinitely wide along `k` whose gradient there vanishes) in a few steps. Fields on the
+    /// narrow ridge of cross2d do exactly that without it (nMSE 0.028 instead of 0.011 on a
+    /// 100,000-point stream, seeds 1-2). Our addition; the reference has only `0.1·max|M|`.
     #[inline]
     fn diagonal_limit(&self, m_kk: f64) -> f64 {
         self.max_step.min(MAX_RELATIVE_DIAGONAL_STEP * m_kk.abs())
     }
 
-    /// The change to subtract from `M_kl`, updating its learning rate `alpha` (and with IDBD
-    /// its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
-    /// `h ← h [1 − α g2]⁺ − α g`). A step larger than `0.1·max|M|` is not taken and halves
-    /// the learning rate instead; a non-finite gradient is ignored.
+    /// The change to subtract from `M_kl` (currently `m`), updating its learning rate
+    /// `alpha` (and with IDBD its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
+    /// `h ← h [1 − α g2]⁺ − α g`); a non-finite gradient is ignored.
+    ///
+    /// A step that would *shrink* `|M_kl|` by more than `limit` is not taken and halves the
+    /// learning rate instead — the reference library's rule, which is one-sided: a step that
+    /// grows `|M_kl|` narrows the field and is always taken. Only shrinking `M` can destroy
+    /// a field (towards `M = 0`, infinitely wide, with a vanishing gradient); narrowing is
+    /// self-limiting, since the activations and with them the gradient `∝ w` fall. The
+    /// two-sided rule stops a wide field from ever narrowing: the leave-one-out cost of a
+    /// field covering all of cross10d is flat in its size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to
+    /// 1 %), so its gradient is mostly noise, and every large narrowing step was refused and
+    /// halved `α` (92 of the 163 refusals of the first 30 updates on seed 1), which left
+    /// one global field for good.
     #[inline]
-    fn step(&self, g: f64, g2: f64, limit: f64, alpha: &mut f64, h: Option<&mut f64>) -> f64 {
+    fn step(
+        &self,
+        g: f64,
+        g2: f64,
+        limit: f64,
+        m: f64,
+        alpha: &mut f64,
+        h: Option<&mut f64>,
+    ) -> f64 {
         if !g.is_finite() {
             return 0.0;
         }
+        // The part of a step `M ← M − step` towards 0 (a step from 0 only grows |M|).
+        let shrink = |step: f64| if m == 0.0 { -step.abs() } else { step * m.signum() };
         match h {
             Some(h) => {
                 // ln α ← ln α − θ g h, applied as α ← α·exp(Δ) with a cubic Taylor series for
@@ -282,7 +335,7 @@ impl StepRule {
                 };
                 *alpha = (*alpha * factor).clamp(LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
                 let step = *alpha * g;
-                if step.abs() > limit {
+                if shrink(step) > limit {
                     *alpha *= 0.5;
                     return 0.0;
                 }
@@ -292,7 +345,7 @@ impl StepRule {
             }
             None => {
                 let step = *alpha * g;
-                if step.abs() > limit {
+                if shrink(step) > limit {
                     *alpha *= 0.5;
                     return 0.0;
                 }
@@ -347,6 +400,117 @@ mod tests {
             }
         }
         (pj, p_inv, w.iter().sum())
+    }
+
+    fn rule(max_step: f64) -> StepRule {
+        StepRule { meta: false, meta_rate: 0.0, max_step }
+    }
+
+    #[test]
+    fn a_large_step_is_refused_only_when_it_shrinks_the_entry() {
+        let r = rule(0.1);
+        // M = 1: subtracting +0.5 shrinks it (refused, α halved); −0.5 grows it (taken).
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.5, 0.0, 0.1, 1.0, &mut alpha, None), 0.0);
+        assert_eq!(alpha, 0.5);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(-0.5, 0.0, 0.1, 1.0, &mut alpha, None), -0.5);
+        assert_eq!(alpha, 1.0);
+        // A negative entry: the roles swap (|M| is what the rule protects).
+        let mut alpha = 1.0;
+        assert_eq!(r.step(-0.5, 0.0, 0.1, -1.0, &mut alpha, None), 0.0);
+        assert_eq!(alpha, 0.5);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.5, 0.0, 0.1, -1.0, &mut alpha, None), 0.5);
+        // From 0 every step grows |M|; a small shrinking step is taken.
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.5, 0.0, 0.1, 0.0, &mut alpha, None), 0.5);
+        assert_eq!(r.step(0.05, 0.0, 0.1, 1.0, &mut alpha, None), 0.05);
+        assert_eq!(alpha, 1.0);
+        // Same rule with IDBD (θ = 0 keeps α fixed but for the halving).
+        let mut h = 0.0;
+        let mut alpha = 1.0;
+        let mr = StepRule { meta: true, meta_rate: 0.0, max_step: 0.1 };
+        assert_eq!(mr.step(0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), 0.0);
+        assert_eq!((alpha, h), (0.5, 0.0));
+        assert_eq!(mr.step(-0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), -0.25);
+        assert_eq!(h, 0.25);
+    }
+
+    #[test]
+    fn a_diagonal_entry_of_a_diagonal_metric_shrinks_by_at_most_30_percent() {
+        let r = rule(10.0);
+        assert_eq!(r.diagonal_limit(2.0), 0.6);
+        assert_eq!(rule(0.2).diagonal_limit(2.0), 0.2);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.7, 0.0, r.diagonal_limit(2.0), 2.0, &mut alpha, None), 0.0);
+        assert_eq!(alpha, 0.5);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.5, 0.0, r.diagonal_limit(2.0), 2.0, &mut alpha, None), 0.5);
+        // Growing it is not limited.
+        assert_eq!(r.step(-5.0, 0.0, r.diagonal_limit(2.0), 2.0, &mut alpha, None), -5.0);
+    }
+
+    #[test]
+    fn leave_one_out_statistics_start_after_a_tenth_of_the_memory_window() {
+        assert!((loo_start(0.999, 2) - 100.0).abs() < 1e-9);
+        assert!((loo_start(0.99, 2) - 10.0).abs() < 1e-9);
+        // Never before n_in samples; without forgetting after n_in.
+        assert_eq!(loo_start(0.9, 20), 20.0);
+        assert_eq!(loo_start(1.0, 3), 3.0);
+    }
+
+    #[test]
+    fn the_cost_is_normalised_by_all_weights_of_the_field() {
+        // A 1-D field fed y = x + noise: its statistics start after loo_start samples; the
+        // returned ∂J/∂w must use W = the field's w_sum (Table 3's W^(n+1)), not the sum of
+        // weights since the statistics started.
+        let metric = crate::metric::Metric::diagonal(&[1.0]).unwrap();
+        let mut f = Field::new(&[0.0], metric, 1, 1.0, false, 0.99, 1e-10);
+        let mut trace = Trace::new(1, 1);
+        let mut a = vec![0.0; 1];
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut last = None;
+        for i in 0..60 {
+            let x = rnd();
+            let y = x + 0.1 * rnd();
+            let w = 0.5 + rnd().abs();
+            f.update_regression(&[x], y, w, false, &mut trace);
+            let (e_old, h_old, r_old) = (f.proj[0].e, f.proj[0].h, f.proj[0].r);
+            let lev = w * trace.s[0] * trace.s[0] / f.proj[0].ss;
+            let d = f.loo_statistics(w, &trace, false, false, &mut a);
+            let started = f.proj[0].n_data > loo_start(f.lambda, 1);
+            assert_eq!(d.active, started && lev < MAX_LEVERAGE, "update {i}");
+            if !d.active && started {
+                continue;
+            }
+            if !started {
+                assert_eq!((f.proj[0].e, f.proj[0].stat_w), (0.0, 0.0));
+            } else {
+                // Table 3 by hand with W = w_sum.
+                let (s, e) = (trace.s[0], trace.res[1]);
+                let p_inv = 1.0 / f.proj[0].ss;
+                let e_cv = e / (1.0 - w * p_inv * s * s);
+                let big_w = f.w_sum;
+                let want = e_cv * e_cv / big_w
+                    - 2.0 * p_inv * s * e * h_old / big_w
+                    - 2.0 * (p_inv * s).powi(2) * r_old / big_w
+                    - (f.lambda * e_old + w * e_cv * e_cv) / (big_w * big_w);
+                assert!(
+                    (d.dj_dw - want).abs() <= 1e-9 * want.abs().max(1e-6),
+                    "{i}: {} vs {want}",
+                    d.dj_dw
+                );
+                assert!(f.proj[0].stat_w < f.w_sum);
+                last = Some(d.dj_dw);
+            }
+            f.anneal_lambda(1.0, 0.99);
+        }
+        assert!(last.is_some());
     }
 
     #[test]
