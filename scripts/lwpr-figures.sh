@@ -26,8 +26,8 @@ for section in $sections; do
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $OURS2 --json | summary "cross2d 500x20 ours seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 --json | summary "cross2d stream ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
       ;;

@@ -1,8 +1,8 @@
 //! A field created far wider than the data must narrow and make room for others: the
 //! reference library's cross10d settings (`init_d = 0.25`, one field covers the whole input
 //! plane at activation > 0.37 > `w_gen`) grow dozens of fields within a few thousand
-//! samples. Before the one-sided step rule and Table 3's `W^(n+1)` (see `lwpr/metric.rs`),
-//! seeds 1 and 2 kept one global field for good (nMSE 1.0).
+//! samples with `reference_steps` (see `lwpr/metric.rs`); without them seeds 1 and 2 keep
+//! one global field for good (nMSE 1.0).
 
 use lwl::LwprParams;
 use lwl::datasets::{CrossBenchmark, CrossDim};
@@ -22,6 +22,7 @@ fn a_field_created_wider_than_the_data_narrows_on_cross10d() {
             .meta(true)
             .meta_rate(250.0)
             .w_prune(0.7)
+            .reference_steps(true)
             .build()
             .unwrap();
         let mut yp = [0.0];

@@ -108,13 +108,14 @@ impl Field {
         trace: &Trace,
         direction_terms: bool,
         meta: bool,
+        reference: bool,
         a: &mut [f64],
     ) -> CostDerivatives {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
-        let start = loo_start(lam, n);
-        let big_w = self.w_sum;
+        let start = if reference { loo_start(lam, n) } else { n as f64 };
+        let field_w = self.w_sum;
         let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
         for r in 0..n_proj {
             let pj = &mut self.proj[r];
@@ -147,6 +148,7 @@ impl Field {
                 self.sum_e2 = lam * self.sum_e2 + w * e * e;
                 self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
             }
+            let big_w = if reference { field_w } else { pj.stat_w };
             let ps = p_inv * s;
             let inv_w = 1.0 / big_w;
             let mut dj =
@@ -189,7 +191,8 @@ impl Field {
         buf: &mut MetricScratch,
     ) {
         let n = self.c.len();
-        let deriv = self.loo_statistics(w, trace, p.direction_terms, p.meta, &mut buf.a);
+        let deriv =
+            self.loo_statistics(w, trace, p.direction_terms, p.meta, p.reference_steps, &mut buf.a);
         if !p.update_d
             || !deriv.active
             || self.n_data <= 2.0 * n as f64
@@ -203,9 +206,15 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        let pen_scale = w / self.w_sum * p.penalty / n as f64;
+        let big_w = if p.reference_steps { self.w_sum } else { self.proj[0].stat_w };
+        let pen_scale = w / big_w * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
-        let rule = StepRule { meta: p.meta, meta_rate: p.meta_rate, max_step };
+        let rule = StepRule {
+            meta: p.meta,
+            meta_rate: p.meta_rate,
+            max_step,
+            one_sided: p.reference_steps,
+        };
         if self.metric.is_diagonal() {
             // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
             let m = self.metric.m_mut();
@@ -257,10 +266,16 @@ impl Field {
                         0.0
                     };
                     let h = if rule.meta { Some(&mut self.meta_h[idx]) } else { None };
-                    // No relative cap here: in a full `M` a diagonal entry is not the width
-                    // along an axis, and narrowing the field along a direction that is not an
-                    // axis must lower some of them (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
-                    let step = rule.step(g, g2, rule.max_step, m[idx], &mut self.alpha[idx], h);
+                    // With `reference_steps` no relative cap here: in a full `M` a diagonal
+                    // entry is not the width along an axis, and narrowing the field along a
+                    // direction that is not an axis must lower some (`M_kk² = D_kk − Σ_(j<k)
+                    // M_jk²`).
+                    let limit = if k == l && !rule.one_sided {
+                        rule.diagonal_limit(m[idx])
+                    } else {
+                        rule.max_step
+                    };
+                    let step = rule.step(g, g2, limit, m[idx], &mut self.alpha[idx], h);
                     // The penalty terms of later entries must see M before this step.
                     buf.dq[idx] = step;
                 }
@@ -280,6 +295,8 @@ struct StepRule {
     meta: bool,
     meta_rate: f64,
     max_step: f64,
+    /// Refuse only steps that shrink `|M_kl|` (`reference_steps`), else any large step.
+    one_sided: bool,
 }
 
 impl StepRule {
@@ -322,7 +339,15 @@ impl StepRule {
             return 0.0;
         }
         // The part of a step `M ← M − step` towards 0 (a step from 0 only grows |M|).
-        let shrink = |step: f64| if m == 0.0 { -step.abs() } else { step * m.signum() };
+        let shrink = |step: f64| {
+            if !self.one_sided {
+                step.abs()
+            } else if m == 0.0 {
+                -step.abs()
+            } else {
+                step * m.signum()
+            }
+        };
         match h {
             Some(h) => {
                 // ln α ← ln α − θ g h, applied as α ← α·exp(Δ) with a cubic Taylor series for
@@ -403,7 +428,17 @@ mod tests {
     }
 
     fn rule(max_step: f64) -> StepRule {
-        StepRule { meta: false, meta_rate: 0.0, max_step }
+        StepRule { meta: false, meta_rate: 0.0, max_step, one_sided: true }
+    }
+
+    #[test]
+    fn without_reference_steps_any_large_step_is_refused() {
+        let r = StepRule { one_sided: false, ..rule(0.1) };
+        for (g, m) in [(0.5, 1.0), (-0.5, 1.0), (0.5, 0.0)] {
+            let mut alpha = 1.0;
+            assert_eq!(r.step(g, 0.0, 0.1, m, &mut alpha, None), 0.0);
+            assert_eq!(alpha, 0.5);
+        }
     }
 
     #[test]
@@ -430,7 +465,7 @@ mod tests {
         // Same rule with IDBD (θ = 0 keeps α fixed but for the halving).
         let mut h = 0.0;
         let mut alpha = 1.0;
-        let mr = StepRule { meta: true, meta_rate: 0.0, max_step: 0.1 };
+        let mr = StepRule { meta: true, meta_rate: 0.0, max_step: 0.1, one_sided: true };
         assert_eq!(mr.step(0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), 0.0);
         assert_eq!((alpha, h), (0.5, 0.0));
         assert_eq!(mr.step(-0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), -0.25);
@@ -482,7 +517,7 @@ mod tests {
             f.update_regression(&[x], y, w, false, &mut trace);
             let (e_old, h_old, r_old) = (f.proj[0].e, f.proj[0].h, f.proj[0].r);
             let lev = w * trace.s[0] * trace.s[0] / f.proj[0].ss;
-            let d = f.loo_statistics(w, &trace, false, false, &mut a);
+            let d = f.loo_statistics(w, &trace, false, false, true, &mut a);
             let started = f.proj[0].n_data > loo_start(f.lambda, 1);
             assert_eq!(d.active, started && lev < MAX_LEVERAGE, "update {i}");
             if !d.active && started {

@@ -40,6 +40,7 @@ pub enum InitD {
 /// | `cutoff` | 0.001 | fields activated at most this much are skipped in update and prediction |
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
 /// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
+/// | `reference_steps` | false | the reference library's metric-step rules (one-sided step limit, Table 3's `W^(n+1)`, statistics from `0.1/(1 − λ)` samples): lets a field created far wider than the data narrow |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -90,6 +91,12 @@ pub struct LwprParams {
     pub max_projections: usize,
     /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
     pub direction_terms: bool,
+    /// The reference library's metric-step rules (see `lwpr/metric.rs`): a step is refused
+    /// only when it would shrink `|M_kl|` by more than `0.1·max|M|` (narrowing is always
+    /// taken), a full `M` has no relative cap on its diagonal, `W` in Table 3 is the field's
+    /// `W^(n+1)`, and the leave-one-out statistics start after `0.1/(1 − λ)` samples.
+    #[serde(default)]
+    pub reference_steps: bool,
     /// Input divisors.
     pub norm_in: Vec<f64>,
     /// Output divisors.
@@ -116,6 +123,7 @@ pub const LWPR_KEYS: &[&str] = &[
     "cutoff",
     "max_projections",
     "direction_terms",
+    "reference_steps",
     "norm_in",
     "norm_out",
 ];
@@ -150,6 +158,7 @@ impl LwprParams {
             cutoff: 0.001,
             max_projections: n_in,
             direction_terms: false,
+            reference_steps: false,
             norm_in: vec![1.0; n_in],
             norm_out: vec![1.0; n_out],
         }
@@ -211,6 +220,8 @@ impl LwprParams {
         max_projections: usize,
         /// Sets `direction_terms`.
         direction_terms: bool,
+        /// Sets `reference_steps`.
+        reference_steps: bool,
         /// Sets `norm_in`.
         norm_in: Vec<f64>,
         /// Sets `norm_out`.
@@ -357,6 +368,7 @@ impl ParamText for LwprParams {
             "cutoff" => self.cutoff = f()?,
             "max_projections" => self.max_projections = parse::usize_value(key, value)?,
             "direction_terms" => self.direction_terms = b()?,
+            "reference_steps" => self.reference_steps = b()?,
             "norm_in" => self.norm_in = broadcast(key, parse::f64_list(key, value)?, self.n_in)?,
             "norm_out" => self.norm_out = broadcast(key, parse::f64_list(key, value)?, self.n_out)?,
             _ => return Err(parse::unknown(key, LWPR_KEYS)),
