@@ -12,6 +12,7 @@ r=json.load(sys.stdin)
 print(' '.join(sys.argv[1:]), '| nMSE', round(r['nmse_mean'],4), [round(v,3) for v in r['nmse']] if len(r['nmse'])>1 else '', '| fields', r['n_rfs'], '| proj', round(r['mean_projections'],2), '| us/update', round(r['update_us'],2), '| us/predict', round(r['predict_us'],2))
 " "$@"; }
 REF2="--set init_d=50 --set init_alpha=250 --set w_gen=0.2"
+RS="--set reference_steps=true"
 OURS2="--set init_d=50 --set init_alpha=250 --set w_gen=0.3 --set init_lambda=0.99 --set kernel=bisquare"
 REF10="--set init_d=0.25 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set meta_rate=250 --set w_prune=0.7"
 OURS10="--set init_d=50 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7"
@@ -26,8 +27,12 @@ for section in $sections; do
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $OURS2 --json | summary "cross2d 500x20 ours seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 --json | summary "cross2d stream ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $RS --json | summary "cross2d 500x20 ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $RS --json | summary "cross2d stream ref+reference_steps seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
+      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $RS --json | summary "cross10d ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $RS --json | summary "cross20d ref+reference_steps seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
       ;;

@@ -91,17 +91,21 @@ impl Field {
     /// Updates the leave-one-out statistics of every projection (Table 3) and returns the
     /// derivatives of the cost with respect to the weight of the current sample.
     ///
-    /// `W` in these derivatives is Table 3's `W^(n+1)`, the symbol of Table 2: the field's
-    /// forgetting sum of *all* weights since its creation (`Field::w_sum`), while `E`, `H`,
-    /// `R` accumulate only from [`loo_start`] on — the reference library's combination. `J =
+    /// By default `W` here is the forgetting sum of the weights since the statistics started
+    /// (after `n_in` samples), so that `J = E/W` is the mean leave-one-out error of the
+    /// samples it counts. With `reference` (`reference_steps`) `W` is Table 3's `W^(n+1)`,
+    /// the symbol of Table 2: the field's forgetting sum of *all* weights since its creation
+    /// (`Field::w_sum`), while `E`, `H`, `R` accumulate only from [`loo_start`] on — the
+    /// reference library's combination. `J =
     /// E/W` then counts the first samples of a field with zero error, a transient that leans
     /// `∂J/∂w = (e_cv² − …)/W − E/W²` towards narrowing while the field is young and fades as
     /// forgetting discounts those samples. That transient is what moves a field created much
     /// wider than the data off the plateau where its leave-one-out cost hardly depends on its
     /// size: on cross10d with `init_d = 0.25` the batch cost of the one global field is within
     /// 1 % for `D` from `0.1 I` to `I` and *falls* slightly as the field widens for most
-    /// centres, so a gradient whose `W` matched `E` exactly (the sum of weights since the
-    /// statistics started, as before) kept one global field on 2 seeds in 3 (nMSE 1.0).
+    /// centres, so the default gradient keeps one global field on 2 seeds in 3 (nMSE 1.0).
+    /// The same pressure makes fields narrow without bound on other data (arm7: thousands of
+    /// fields), hence off by default.
     fn loo_statistics(
         &mut self,
         w: f64,
@@ -300,12 +304,13 @@ struct StepRule {
 }
 
 impl StepRule {
-    /// Limit on the decrease of `|M_kk|` of a diagonal metric, where `M_kk = √D_kk` is the
-    /// inverse width along axis `k`: besides `0.1·max|M|`, at most `30 %` of itself, so that a
-    /// noisy gradient cannot drive `M_kk` into the stationary point `M_kk = 0` (a field
-    /// infinitely wide along `k` whose gradient there vanishes) in a few steps. Fields on the
-    /// narrow ridge of cross2d do exactly that without it (nMSE 0.028 instead of 0.011 on a
-    /// 100,000-point stream, seeds 1-2). Our addition; the reference has only `0.1·max|M|`.
+    /// Step limit of `M_kk` of a diagonal metric (with `one_sided`, of its decrease), where
+    /// `M_kk = √D_kk` is the inverse width along axis `k`: besides `0.1·max|M|`, at most
+    /// `30 %` of itself, so that a noisy gradient cannot drive `M_kk` into the stationary
+    /// point `M_kk = 0` (a field infinitely wide along `k` whose gradient there vanishes) in a
+    /// few steps. Fields on the narrow ridge of cross2d do exactly that without it (with the
+    /// one-sided rule: nMSE 0.028 instead of 0.011 on a 100,000-point stream, seeds 1-2).
+    /// Our addition; the reference has only `0.1·max|M|`.
     #[inline]
     fn diagonal_limit(&self, m_kk: f64) -> f64 {
         self.max_step.min(MAX_RELATIVE_DIAGONAL_STEP * m_kk.abs())
@@ -315,9 +320,11 @@ impl StepRule {
     /// `alpha` (and with IDBD its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
     /// `h ← h [1 − α g2]⁺ − α g`); a non-finite gradient is ignored.
     ///
-    /// A step that would *shrink* `|M_kl|` by more than `limit` is not taken and halves the
-    /// learning rate instead — the reference library's rule, which is one-sided: a step that
-    /// grows `|M_kl|` narrows the field and is always taken. Only shrinking `M` can destroy
+    /// A step larger than `limit` is not taken and halves the learning rate instead. With
+    /// `one_sided` (`reference_steps`) only a step that would *shrink* `|M_kl|` by more than
+    /// `limit` is refused — the reference library's rule (it refuses decreases of `M_kl`;
+    /// measuring `|M_kl|` makes it independent of the arbitrary sign of an off-diagonal
+    /// entry): a step that grows `|M_kl|` narrows the field and is always taken. Only shrinking `M` can destroy
     /// a field (towards `M = 0`, infinitely wide, with a vanishing gradient); narrowing is
     /// self-limiting, since the activations and with them the gradient `∝ w` fall. The
     /// two-sided rule stops a wide field from ever narrowing: the leave-one-out cost of a
