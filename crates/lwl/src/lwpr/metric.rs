@@ -324,14 +324,15 @@ impl StepRule {
     /// `one_sided` (`reference_steps`) only a step that would *shrink* `|M_kl|` by more than
     /// `limit` is refused — the reference library's rule (it refuses decreases of `M_kl`;
     /// measuring `|M_kl|` makes it independent of the arbitrary sign of an off-diagonal
-    /// entry): a step that grows `|M_kl|` narrows the field and is always taken. Only shrinking `M` can destroy
-    /// a field (towards `M = 0`, infinitely wide, with a vanishing gradient); narrowing is
-    /// self-limiting, since the activations and with them the gradient `∝ w` fall. The
-    /// two-sided rule stops a wide field from ever narrowing: the leave-one-out cost of a
-    /// field covering all of cross10d is flat in its size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to
-    /// 1 %), so its gradient is mostly noise, and every large narrowing step was refused and
-    /// halved `α` (92 of the 163 refusals of the first 30 updates on seed 1), which left
-    /// one global field for good.
+    /// entry): a step that grows `|M_kl|` narrows the field and is always taken. Shrinking `M`
+    /// is what destroys a field (towards `M = 0`, infinitely wide, with a vanishing
+    /// gradient); narrowing lowers the field's activations and with them its gradient `∝ w`,
+    /// though not always enough (arm7, see `LwprParams::reference_steps`). The two-sided
+    /// rule stops a wide field from ever narrowing: the leave-one-out cost of a field
+    /// covering all of cross10d is flat in its size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to 1 %),
+    /// so its gradient is mostly noise, and every large narrowing step was refused and halved
+    /// `α` (92 of the 163 refusals of the first 30 updates on seed 1), which left one global
+    /// field for good.
     #[inline]
     fn step(
         &self,
