@@ -6,15 +6,19 @@
 
 use lwl::rfwr::{Prediction, RfwrParams};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+// Counted per thread: the test harness's own threads allocate at times of their choosing.
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // `try_with`: the allocator also runs while thread-locals are torn down.
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -47,13 +51,13 @@ fn hot_paths_do_not_allocate_after_warm_up() {
         let mut checked = 0;
         for _ in 0..20 {
             let created = model.stats().created;
-            let before = ALLOCATIONS.load(Ordering::SeqCst);
+            let before = ALLOCATIONS.with(Cell::get);
             for p in &points {
                 model.update(p, &[p[0] * p[1], p[0]], &mut yp).unwrap();
                 model.predict(p, &mut y).unwrap();
                 model.predict_full(p, &mut pred).unwrap();
             }
-            let after = ALLOCATIONS.load(Ordering::SeqCst);
+            let after = ALLOCATIONS.with(Cell::get);
             if model.stats().created == created {
                 assert_eq!(after - before, 0, "{} allocations", after - before);
                 checked += 1;
