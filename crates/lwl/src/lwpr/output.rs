@@ -122,17 +122,7 @@ impl OutputModel {
     fn quad_at(&self, k: usize, x: &[f64], q_lim: f64) -> f64 {
         let n = self.n;
         let (c, d) = (&self.centers[k * n..(k + 1) * n], &self.diags[k * n..(k + 1) * n]);
-        let mut q = 0.0;
-        for ((xc, cc), dc) in x[..n].chunks(8).zip(c.chunks(8)).zip(d.chunks(8)) {
-            for i in 0..xc.len() {
-                let t = xc[i] - cc[i];
-                q += dc[i] * t * t;
-            }
-            if q >= q_lim {
-                break;
-            }
-        }
-        q
+        diag_quad(&x[..n], c, d, q_lim)
     }
 
     /// An active field at `x` whose neighbourhood holds every active field: the hint itself
@@ -402,21 +392,41 @@ fn scan_any(
 ) {
     let x = &x[..n];
     for (k, (c, d)) in centers.chunks_exact(n).zip(diags.chunks_exact(n)).enumerate() {
-        let mut q = 0.0;
-        // Early exit every 8 dimensions: the partial sum only grows.
-        for ((xc, cc), dc) in x.chunks(8).zip(c.chunks(8)).zip(d.chunks(8)) {
-            for i in 0..xc.len() {
-                let t = xc[i] - cc[i];
-                q += dc[i] * t * t;
-            }
-            if q >= q_lim {
-                break;
-            }
-        }
+        let q = diag_quad(x, c, d, q_lim);
         if q < q_lim {
             visit(k, q);
         }
     }
+}
+
+/// `Σ_i d_i (x_i − c_i)²` in dimension order, or any value `≥ q_lim` once a partial sum
+/// after a multiple of 8 dimensions reaches it (the partial sums only grow). The one
+/// definition of `q` for diagonal metrics above 6 inputs, so the exhaustive scan and the
+/// neighbour-confined path (`quad_at`) agree bit for bit. Full blocks of 8 are fixed-size
+/// arrays (unrolled, no per-element bounds checks): this is most of a lookup's cost.
+#[inline(always)]
+fn diag_quad(x: &[f64], c: &[f64], d: &[f64], q_lim: f64) -> f64 {
+    let n = x.len().min(c.len()).min(d.len());
+    let mut q = 0.0;
+    let mut i = 0;
+    while i + 8 <= n {
+        let xa: &[f64; 8] = x[i..i + 8].try_into().expect("8 elements");
+        let ca: &[f64; 8] = c[i..i + 8].try_into().expect("8 elements");
+        let da: &[f64; 8] = d[i..i + 8].try_into().expect("8 elements");
+        for t in 0..8 {
+            let u = xa[t] - ca[t];
+            q += da[t] * u * u;
+        }
+        i += 8;
+        if q >= q_lim {
+            return q;
+        }
+    }
+    for t in i..n {
+        let u = x[t] - c[t];
+        q += d[t] * u * u;
+    }
+    q
 }
 
 #[cfg(test)]
