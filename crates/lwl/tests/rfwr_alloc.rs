@@ -1,33 +1,9 @@
 //! `Rfwr::update` and the predictions allocate nothing once the fields exist.
 
-// A counting global allocator needs `unsafe impl GlobalAlloc`; this test binary is the only
-// place the workspace allows it.
-#![allow(unsafe_code)]
-
 use lwl::rfwr::{Prediction, RfwrParams};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
-struct Counting;
-
-// Counted per thread: the test harness's own threads allocate at times of their choosing.
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        // `try_with`: the allocator also runs while thread-locals are torn down.
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod counting;
+use counting::counted;
 
 #[test]
 fn hot_paths_do_not_allocate_after_warm_up() {
@@ -51,15 +27,15 @@ fn hot_paths_do_not_allocate_after_warm_up() {
         let mut checked = 0;
         for _ in 0..20 {
             let created = model.stats().created;
-            let before = ALLOCATIONS.with(Cell::get);
-            for p in &points {
-                model.update(p, &[p[0] * p[1], p[0]], &mut yp).unwrap();
-                model.predict(p, &mut y).unwrap();
-                model.predict_full(p, &mut pred).unwrap();
-            }
-            let after = ALLOCATIONS.with(Cell::get);
+            let ((), allocations) = counted(|| {
+                for p in &points {
+                    model.update(p, &[p[0] * p[1], p[0]], &mut yp).unwrap();
+                    model.predict(p, &mut y).unwrap();
+                    model.predict_full(p, &mut pred).unwrap();
+                }
+            });
             if model.stats().created == created {
-                assert_eq!(after - before, 0, "{} allocations", after - before);
+                assert_eq!(allocations, 0, "{allocations} allocations");
                 checked += 1;
             }
         }

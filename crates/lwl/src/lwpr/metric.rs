@@ -14,7 +14,6 @@ pub(crate) struct MetricScratch {
     mdx: Vec<f64>,
     dq: Vec<f64>,
     pen: Vec<f64>,
-    pen2: Vec<f64>,
     a: Vec<f64>,
 }
 
@@ -24,7 +23,6 @@ impl MetricScratch {
             mdx: vec![0.0; n],
             dq: vec![0.0; storage],
             pen: vec![0.0; storage],
-            pen2: vec![0.0; storage],
             a: vec![0.0; n],
         }
     }
