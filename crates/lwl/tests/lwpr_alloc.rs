@@ -70,13 +70,16 @@ fn predict_with_allocates_nothing() {
     let mut bench = CrossBenchmark::new(CrossDim::D2, 2);
     let train = bench.training(5_000);
     let test = bench.test();
-    let mut model = LwprParams::new(2, 1).init_d(50.0).w_gen(0.2).build().unwrap();
+    // Narrow fields, so that neighbourhoods hold well under half of the fields (larger ones
+    // fall back to the exhaustive scan) and the lookups along the grid stay confined.
+    let mut model = LwprParams::new(2, 1).init_d(800.0).w_gen(0.2).build().unwrap();
     let mut cur = lwl::lwpr::Cursor::new(1);
     let mut yp = [0.0];
     for i in 0..train.len() {
         model.update_with(train.xi(i), train.yi(i), &mut cur, &mut yp).unwrap();
     }
     let mut y = [0.0];
+    let mut cur = lwl::lwpr::Cursor::new(1);
     model.predict_with(test.xi(0), &mut cur, &mut y).unwrap();
     let (_, allocations) = counted(|| {
         for i in 0..test.len() {
@@ -84,5 +87,6 @@ fn predict_with_allocates_nothing() {
         }
     });
     assert_eq!(allocations, 0);
-    assert!(cur.confined() > cur.exhaustive(), "the test grid is scanned in order");
+    let (c, e) = (cur.confined(), cur.exhaustive());
+    assert!(c > e, "the test grid is scanned in order: {c} confined, {e} exhaustive");
 }

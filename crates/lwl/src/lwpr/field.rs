@@ -356,31 +356,24 @@ impl Field {
         y
     }
 
-    /// The gradient `dy_k/dx` of the local model (first `r_used` projections), written to
-    /// `slope`; `g` is scratch of length `r_used · n`.
+    /// The gradient `b = dy/dx` of the local model (first `r_used` projections), written
+    /// to `slope`.
     ///
-    /// With `s_r = û_rᵀ z_(r−1)` and `z_r = z_(r−1) − s_r p_r`, the gradients `g_r = ds_r/dx`
-    /// obey `g_r = û_r − Σ_(j<r) (p_j·û_r) g_j`, and `dy/dx = Σ_r β_r g_r`.
-    pub(crate) fn local_slope(&self, r_used: usize, g: &mut [f64], slope: &mut [f64]) {
-        let n = self.c.len();
-        slope.iter_mut().for_each(|v| *v = 0.0);
-        for r in 0..r_used {
-            let pj = &self.proj[r];
+    /// With `s_r = û_rᵀ z_(r−1)` and `z_r = (I − p_r û_rᵀ) z_(r−1)`, the gradient of
+    /// `Σ_(j≥r) β_j s_j` with respect to `z_(r−1)` obeys, from the last projection back,
+    /// `v_r = v_(r+1) + û_r (β_r − p_r·v_(r+1))` with `v_(R+1) = 0`, and `b = v_1`:
+    /// `O(r n)` (the forward recursion over `ds_r/dx` is `O(r² n)`).
+    pub(crate) fn local_slope(&self, r_used: usize, slope: &mut [f64]) {
+        // Zipped loops: this also runs on deserialised fields not yet checked (see
+        // `OutputModel::refresh_block`), where lengths may disagree.
+        let v = slope;
+        v.iter_mut().for_each(|e| *e = 0.0);
+        for pj in self.proj[..r_used.min(self.proj.len())].iter().rev() {
             let inv = if pj.u_norm > 0.0 { 1.0 / pj.u_norm } else { 0.0 };
-            let (done, rest) = g.split_at_mut(r * n);
-            let gr = &mut rest[..n];
-            for i in 0..n {
-                gr[i] = pj.u[i] * inv;
-            }
-            for j in 0..r {
-                let pu = dot(&self.proj[j].p, &pj.u) * inv;
-                let gj = &done[j * n..(j + 1) * n];
-                for i in 0..n {
-                    gr[i] -= pu * gj[i];
-                }
-            }
-            for i in 0..n {
-                slope[i] += pj.beta * gr[i];
+            let pv: f64 = v.iter().zip(&pj.p).map(|(a, b)| a * b).sum();
+            let coef = (pj.beta - pv) * inv;
+            for (e, u) in v.iter_mut().zip(&pj.u) {
+                *e += u * coef;
             }
         }
     }
@@ -490,7 +483,7 @@ mod tests {
         }
         let beta = ols(&xs, &ys);
         let mut slope = vec![0.0; n];
-        f.local_slope(n, &mut vec![0.0; n * n], &mut slope);
+        f.local_slope(n, &mut slope);
         // The local model's prediction at its input mean is β0; OLS's there is the same point.
         let at_mean: f64 = beta[..n].iter().zip(&f.x0).map(|(a, b)| a * b).sum::<f64>() + beta[n];
         assert!((f.beta0 - at_mean).abs() < 1e-2, "intercept {} vs {at_mean}", f.beta0);
@@ -527,7 +520,7 @@ mod tests {
         let cos = dot(u, &grad) / (f.proj[0].u_norm * norm);
         assert!(cos > 0.999, "cos(u, gradient) = {cos}");
         let mut slope = vec![0.0; n];
-        f.local_slope(1, &mut vec![0.0; n], &mut slope);
+        f.local_slope(1, &mut slope);
         for i in 0..n {
             assert!((slope[i] - grad[i]).abs() < 0.02, "{slope:?}");
         }

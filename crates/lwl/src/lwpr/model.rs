@@ -83,8 +83,6 @@ pub struct Prediction {
     pub max_activation: Vec<f64>,
     /// Jacobian `dy_i/dx_j`, row-major `n_out × n_in`.
     pub jacobian: Vec<f64>,
-    slope: Vec<f64>,
-    g: Vec<f64>,
     z: Vec<f64>,
     xn: Vec<f64>,
     sum_dw: Vec<f64>,
@@ -100,8 +98,6 @@ impl Prediction {
             conf: vec![0.0; n_out],
             max_activation: vec![0.0; n_out],
             jacobian: vec![0.0; n_in * n_out],
-            slope: vec![0.0; n_in],
-            g: vec![0.0; n_in * n_in],
             z: vec![0.0; n_in],
             xn: vec![0.0; n_in],
             sum_dw: vec![0.0; n_in],
@@ -348,11 +344,7 @@ impl Lwpr {
     pub fn predict_detailed(&self, x: &[f64], out: &mut Prediction) -> Result<()> {
         check_vector("x", x, self.params.n_in)?;
         let (n, m) = (self.params.n_in, self.params.n_out);
-        if out.y.len() != m
-            || out.jacobian.len() != n * m
-            || out.xn.len() != n
-            || out.g.len() != n * n
-        {
+        if out.y.len() != m || out.jacobian.len() != n * m || out.xn.len() != n {
             *out = Prediction::new(n, m);
         }
         self.norm.input(x, &mut out.xn);
@@ -363,7 +355,8 @@ impl Lwpr {
             out.sum_dw.iter_mut().for_each(|v| *v = 0.0);
             out.sum_wdy.iter_mut().for_each(|v| *v = 0.0);
             // First pass: the weighted mean (needed by the Jacobian's second term).
-            for f in &self.outputs[j].fields {
+            let model = &self.outputs[j];
+            for (k, f) in model.fields.iter().enumerate() {
                 let Some((w, _)) = activation(f, &out.xn, &self.params, q_lim, &mut out.z) else {
                     continue;
                 };
@@ -373,9 +366,10 @@ impl Lwpr {
                 }
                 let r_used = f.n_used();
                 let mut var_factor = 1.0 / f.w_sum.max(1e-300);
-                let yk = f.predict_local(&out.xn, r_used, &mut out.z, |r, s| {
+                f.predict_local(&out.xn, r_used, &mut out.z, |r, s| {
                     var_factor += s * s / f.proj[r].ss
                 });
+                let yk = model.local_value(k, &out.xn);
                 let last = &f.proj[r_used - 1];
                 let sigma2 = if last.stat_w > 0.0 { last.e / last.stat_w } else { last.mse() };
                 sw += w;
@@ -390,7 +384,7 @@ impl Lwpr {
             out.conf[j] = conf2.max(0.0).sqrt() * self.norm.norm_out()[j];
             // Second pass: d(Σ w y_k / Σ w)/dx = Σ [w dy_k/dx + (y_k − ŷ) dw/dx] / Σ w.
             if sw > 0.0 {
-                for f in &self.outputs[j].fields {
+                for (k, f) in model.fields.iter().enumerate() {
                     if !f.trustworthy {
                         continue;
                     }
@@ -398,9 +392,8 @@ impl Lwpr {
                     else {
                         continue;
                     };
-                    let r_used = f.n_used();
-                    let yk = f.predict_local(&out.xn, r_used, &mut out.z, |_, _| {});
-                    f.local_slope(r_used, &mut out.g, &mut out.slope);
+                    let yk = model.local_value(k, &out.xn);
+                    let slope = model.local_gradient(k);
                     // dw/dx = dw/dq · 2 D (x − c).
                     for i in 0..n {
                         out.z[i] = out.xn[i] - f.c[i];
@@ -408,7 +401,7 @@ impl Lwpr {
                     f.metric.d_times(&out.z, &mut out.dw);
                     let dwdq = self.params.kernel.dweight_dq(q, w);
                     for i in 0..n {
-                        out.sum_wdy[i] += w * out.slope[i] + (yk - yhat) * dwdq * 2.0 * out.dw[i];
+                        out.sum_wdy[i] += w * slope[i] + (yk - yhat) * dwdq * 2.0 * out.dw[i];
                     }
                 }
             }

@@ -14,13 +14,17 @@ fn target(x: &[f64], j: usize) -> f64 {
 }
 
 fn lists_consistent(m: &Lwpr) -> bool {
-    m.outputs.iter().all(|o| o.nb.is_consistent(o.n, &o.centers, &o.diags))
+    m.outputs
+        .iter()
+        .all(|o| o.nb.is_consistent(o.n, &o.centers, &o.diags) && o.derived_consistent())
 }
 
 struct Counts {
     created: usize,
     pruned: usize,
     confined: u64,
+    /// Confined calls with 7 or more inputs (the blocked screening layout).
+    confined_blocked: u64,
     exhaustive: u64,
     recertified: u64,
 }
@@ -91,29 +95,42 @@ fn run_case(seed: u64, counts: &mut Counts) {
     }
     assert!(lists_consistent(&hinted), "seed {seed}: lists inconsistent at the end");
     counts.confined += cur.confined() + pcur.confined();
+    if n >= 7 {
+        counts.confined_blocked += cur.confined() + pcur.confined();
+    }
     counts.exhaustive += cur.exhaustive() + pcur.exhaustive();
     counts.recertified += hinted.outputs.iter().map(|o| o.nb.recertified).sum::<u64>();
 }
 
 #[test]
 fn hinted_paths_equal_the_exhaustive_ones_bit_for_bit_on_random_models_and_streams() {
-    let mut counts = Counts { created: 0, pruned: 0, confined: 0, exhaustive: 0, recertified: 0 };
+    let mut counts = Counts {
+        created: 0,
+        pruned: 0,
+        confined: 0,
+        confined_blocked: 0,
+        exhaustive: 0,
+        recertified: 0,
+    };
     for seed in 0..60 {
         run_case(seed, &mut counts);
     }
     eprintln!(
-        "created {} pruned {} confined {} exhaustive {} recertified {}",
-        counts.created, counts.pruned, counts.confined, counts.exhaustive, counts.recertified
+        "created {} pruned {} confined {} ({} blocked) exhaustive {} recertified {}",
+        counts.created,
+        counts.pruned,
+        counts.confined,
+        counts.confined_blocked,
+        counts.exhaustive,
+        counts.recertified
     );
     // The cases exercised what they are meant to.
     assert!(counts.created > 500, "{}", counts.created);
     assert!(counts.pruned > 20, "{}", counts.pruned);
-    assert!(
-        counts.confined > 3 * counts.exhaustive,
-        "{} vs {}",
-        counts.confined,
-        counts.exhaustive
-    );
+    // Neighbourhoods of half the fields or more fall back to the exhaustive scan, so both
+    // paths run often.
+    assert!(counts.confined > 20_000, "{}", counts.confined);
+    assert!(counts.confined_blocked > 2_000, "{}", counts.confined_blocked);
     assert!(counts.exhaustive > 100);
     assert!(counts.recertified > 10, "{}", counts.recertified);
 }

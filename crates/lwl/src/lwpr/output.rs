@@ -6,6 +6,7 @@ use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
 use crate::metric::Metric;
+use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
 
 /// The receptive fields of one output dimension.
@@ -20,6 +21,18 @@ pub struct OutputModel {
     pub(crate) centers: Vec<f64>,
     pub(crate) diags: Vec<f64>,
     trusted: Vec<bool>,
+    /// Above [`BLOCKED_FROM`] inputs, the centres and diagonal metrics again, in blocks of
+    /// [`LANES`] fields laid out dimension by dimension (`[block][dim][lane]`, the last block
+    /// padded): the exhaustive screening then advances `LANES` fields per vector operation.
+    block_c: Vec<f64>,
+    /// See `block_c`.
+    block_d: Vec<f64>,
+    /// Each field's local model as one linear function, `[β_0, x_0, b]` (stride `2n + 1`)
+    /// with `b = Σ_r β_r ds_r/dx` ([`Field::local_slope`]): the PLS prediction
+    /// `β_0 + Σ_r β_r s_r` is linear in `x − x_0`, so a prediction needs one dot product
+    /// instead of `r` projections and deflations. Derived from the fields (not serialised),
+    /// refreshed whenever a field changes.
+    lin: Vec<f64>,
     /// Neighbour lists (disabled unless [`OutputModel::enable_neighbours`] was called; not
     /// serialised).
     pub(crate) nb: Neighbours,
@@ -27,6 +40,13 @@ pub struct OutputModel {
 
 /// Neighbours of an inactive hint tried as the anchor before falling back to the full scan.
 const ANCHOR_TRIES: usize = 8;
+
+/// Fields per block of the blocked screening layout.
+const LANES: usize = 4;
+
+/// Input dimension from which the exhaustive diagonal screening runs over blocks of fields
+/// (below it the per-field loops are fully unrolled, see `scan_fixed`).
+const BLOCKED_FROM: usize = 7;
 
 /// No hint: the exhaustive scan.
 pub(crate) const NO_HINT: usize = usize::MAX;
@@ -64,6 +84,9 @@ impl OutputModel {
             centers: Vec::new(),
             diags: Vec::new(),
             trusted: Vec::new(),
+            block_c: Vec::new(),
+            block_d: Vec::new(),
+            lin: Vec::new(),
             nb: Neighbours::default(),
         }
     }
@@ -102,8 +125,92 @@ impl OutputModel {
             self.diags.extend(std::iter::repeat_n(0.0, self.n));
         }
         self.trusted.push(f.trustworthy);
+        self.lin.resize(self.lin.len() + 2 * self.n + 1, 0.0);
         self.fields.push(f);
+        let k = self.fields.len() - 1;
+        if self.n >= BLOCKED_FROM {
+            if k % LANES == 0 {
+                let len = self.block_c.len() + self.n * LANES;
+                self.block_c.resize(len, 0.0);
+                self.block_d.resize(len, 0.0);
+            }
+            self.refresh_block(k);
+        }
+        self.refresh_lin(k);
         self.nb.on_push(self.n, &self.centers, &self.diags);
+    }
+
+    /// Copies field `k`'s centre and diagonal metric into its lane of the blocked layout.
+    ///
+    /// This and `refresh_lin` also run on deserialised fields before the model check has
+    /// seen them: on inconsistent lengths they write what fits and never panic (the check
+    /// then rejects the model).
+    fn refresh_block(&mut self, k: usize) {
+        let n = self.n;
+        let (base, lane) = ((k / LANES) * n * LANES, k % LANES);
+        let src = self.centers.get(k * n..(k + 1) * n).unwrap_or(&[]);
+        let lanes = self.block_c[base..base + n * LANES].chunks_exact_mut(LANES);
+        for (l, &c) in lanes.zip(src) {
+            l[lane] = c;
+        }
+        self.refresh_block_d(k);
+    }
+
+    /// Copies field `k`'s diagonal metric into its lane of the blocked layout (the centre
+    /// never changes).
+    fn refresh_block_d(&mut self, k: usize) {
+        let n = self.n;
+        let (base, lane) = ((k / LANES) * n * LANES, k % LANES);
+        let src = self.diags.get(k * n..(k + 1) * n).unwrap_or(&[]);
+        let lanes = self.block_d[base..base + n * LANES].chunks_exact_mut(LANES);
+        for (l, &d) in lanes.zip(src) {
+            l[lane] = d;
+        }
+    }
+
+    /// Recomputes the linear form of field `k`.
+    fn refresh_lin(&mut self, k: usize) {
+        let n = self.n;
+        let f = &self.fields[k];
+        let lin = &mut self.lin[k * (2 * n + 1)..(k + 1) * (2 * n + 1)];
+        let (beta0, rest) = lin.split_first_mut().expect("stride ≥ 1");
+        let (x0, b) = rest.split_at_mut(n);
+        *beta0 = f.beta0;
+        for (d, &s) in x0.iter_mut().zip(&f.x0) {
+            *d = s;
+        }
+        f.local_slope(f.n_used(), b);
+    }
+
+    /// The local model of field `k` at normalised `x`: `β_0 + b·(x − x_0)`, the one
+    /// definition of a field's prediction in `predict`, `predict_with` and
+    /// `predict_detailed` (so that they agree bit for bit). Four partial sums keep the
+    /// dependency chain short.
+    #[inline(always)]
+    pub(crate) fn local_value(&self, k: usize, x: &[f64]) -> f64 {
+        let n = self.n;
+        let lin = &self.lin[k * (2 * n + 1)..(k + 1) * (2 * n + 1)];
+        let (x0, b) = lin[1..].split_at(n);
+        let x = &x[..n];
+        let mut acc = [0.0f64; 4];
+        let (xc, x0c, bc) = (x.chunks_exact(4), x0.chunks_exact(4), b.chunks_exact(4));
+        let (xr, x0r, br) = (xc.remainder(), x0c.remainder(), bc.remainder());
+        for ((xa, x0a), ba) in xc.zip(x0c).zip(bc) {
+            for j in 0..4 {
+                acc[j] += ba[j] * (xa[j] - x0a[j]);
+            }
+        }
+        for j in 0..xr.len() {
+            acc[j] += br[j] * (xr[j] - x0r[j]);
+        }
+        lin[0] + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+    }
+
+    /// `b = dy/dx` of field `k`'s local model (normalised units), cached.
+    #[inline]
+    pub(crate) fn local_gradient(&self, k: usize) -> &[f64] {
+        let n = self.n;
+        &self.lin[k * (2 * n + 1) + 1 + n..(k + 1) * (2 * n + 1)]
     }
 
     fn remove(&mut self, k: usize) {
@@ -112,13 +219,31 @@ impl OutputModel {
         self.centers.drain(k * n..(k + 1) * n);
         self.diags.drain(k * n..(k + 1) * n);
         self.trusted.remove(k);
+        self.lin.drain(k * (2 * n + 1)..(k + 1) * (2 * n + 1));
+        if n >= BLOCKED_FROM {
+            // Every later field moves down one lane (pruning is rare; this is O(fields · n)).
+            let len = self.fields.len().div_ceil(LANES) * n * LANES;
+            self.block_c.truncate(len);
+            self.block_d.truncate(len);
+            for j in k..self.fields.len() {
+                self.refresh_block(j);
+            }
+            let last = self.fields.len();
+            if last % LANES != 0 {
+                let (base, lane) = ((last / LANES) * n * LANES, last % LANES);
+                for i in 0..n {
+                    self.block_c[base + i * LANES + lane] = 0.0;
+                    self.block_d[base + i * LANES + lane] = 0.0;
+                }
+            }
+        }
         self.nb.on_remove(n, k);
     }
 
     /// `q` of field `k` at `x` from the screening arrays, with the arithmetic (and so the
     /// rounding) of the diagonal scan; like it, it may stop early once `q ≥ q_lim` (the
     /// partial sums only grow), so a result below `q_lim` is bit for bit the scan's.
-    #[inline]
+    #[inline(always)]
     fn quad_at(&self, k: usize, x: &[f64], q_lim: f64) -> f64 {
         let n = self.n;
         let (c, d) = (&self.centers[k * n..(k + 1) * n], &self.diags[k * n..(k + 1) * n]);
@@ -128,7 +253,7 @@ impl OutputModel {
     /// An active field at `x` whose neighbourhood holds every active field: the hint itself
     /// if active, else the first active one of its first `ANCHOR_TRIES` neighbours; `None` when the hint cannot certify
     /// completeness (no lists, stale lists, bad hint, or neither it nor a neighbour active).
-    #[inline]
+    #[inline(always)]
     fn anchor(&self, diag: bool, x: &[f64], q_lim: f64, hint: usize) -> Option<usize> {
         if !diag || hint >= self.fields.len() || self.nb.q_limit() != Some(q_lim) {
             return None;
@@ -149,7 +274,7 @@ impl OutputModel {
     /// certify completeness. Visits the same fields in the same (ascending) order with the
     /// same `q` as the exhaustive scan (see `neighbours.rs` for the proof). Returns whether
     /// the scan was confined.
-    #[inline]
+    #[inline(always)]
     fn scan_hinted(
         &self,
         diag: bool,
@@ -163,6 +288,37 @@ impl OutputModel {
             self.scan(diag, x, q_lim, dx, visit);
             return false;
         };
+        // A neighbourhood of half the fields or more is scanned faster exhaustively (the same
+        // fields, order and `q`): contiguous memory and no indirection.
+        if 2 * self.nb.list(v).len() >= self.fields.len() {
+            self.scan(diag, x, q_lim, dx, visit);
+            return false;
+        }
+        if self.n >= BLOCKED_FROM {
+            // Blocked layout: scan every block holding the anchor or a neighbour, visiting
+            // all its active lanes — by completeness they are all in the neighbourhood, so
+            // this is the neighbourhood's active set, in ascending order, with the `q` of
+            // the exhaustive scan.
+            let nf = self.fields.len();
+            // `last`: the last block scanned (`None` before the first); `v`'s own block is
+            // merged in where it belongs in ascending order.
+            let (vb, mut last) = (v / LANES, None::<usize>);
+            for &j in self.nb.list(v) {
+                let b = j as usize / LANES;
+                if last.is_none_or(|l| l < vb) && vb < b {
+                    self.scan_block(vb, x, q_lim, nf, &mut visit);
+                    last = Some(vb);
+                }
+                if last != Some(b) {
+                    self.scan_block(b, x, q_lim, nf, &mut visit);
+                    last = Some(b);
+                }
+            }
+            if last.is_none_or(|l| l < vb) {
+                self.scan_block(vb, x, q_lim, nf, &mut visit);
+            }
+            return true;
+        }
         let mut check = |k: usize| {
             let q = self.quad_at(k, x, q_lim);
             if q < q_lim {
@@ -184,9 +340,28 @@ impl OutputModel {
         true
     }
 
+    /// Visits the active lanes of block `b` of the blocked layout.
+    #[inline(always)]
+    fn scan_block(
+        &self,
+        b: usize,
+        x: &[f64],
+        q_lim: f64,
+        nf: usize,
+        visit: &mut impl FnMut(usize, f64),
+    ) {
+        let stride = self.n * LANES;
+        let (cb, db) = (
+            &self.block_c[b * stride..(b + 1) * stride],
+            &self.block_d[b * stride..(b + 1) * stride],
+        );
+        let q = block_quads(self.n, x, cb, db, q_lim);
+        visit_lanes(b, &q, nf, q_lim, visit);
+    }
+
     /// Calls `visit(k, q)` for every field `k` whose squared distance `q` to normalised `x`
     /// is below `q_lim`.
-    #[inline]
+    #[inline(always)]
     fn scan(
         &self,
         diag: bool,
@@ -195,7 +370,10 @@ impl OutputModel {
         dx: &mut [f64],
         visit: impl FnMut(usize, f64),
     ) {
-        if diag {
+        if diag && self.n >= BLOCKED_FROM {
+            let nf = self.fields.len();
+            scan_blocks(self.n, x, &self.block_c, &self.block_d, nf, q_lim, visit);
+        } else if diag {
             scan_diagonal(self.n, x, &self.centers, &self.diags, q_lim, visit);
         } else {
             let mut visit = visit;
@@ -228,28 +406,7 @@ impl OutputModel {
         z: &mut [f64],
         hint: &mut usize,
     ) -> (f64, f64, bool) {
-        let q_lim = p.kernel.q_limit(p.cutoff);
-        let (mut sw, mut swy) = (0.0, 0.0);
-        let (mut best_q, mut best_k) = (f64::INFINITY, *hint);
-        // `z` holds two working vectors: the projection residual and the distance scratch.
-        let (zs, dxs) = z.split_at_mut(self.n);
-        let confined = self.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| {
-            if q < best_q {
-                (best_q, best_k) = (q, k);
-            }
-            if !self.trusted[k] {
-                return;
-            }
-            let w = p.kernel.weight(q);
-            if w <= p.cutoff {
-                return;
-            }
-            let f = &self.fields[k];
-            sw += w;
-            swy += w * f.predict_local(xn, f.n_used(), zs, |_, _| {});
-        });
-        *hint = best_k;
-        (sw, swy, confined)
+        blend_in(self, xn, p, z, hint)
     }
 
     /// Learns normalised sample `(s.xn, yn)`. Returns the prediction for `x` of the fields as
@@ -278,8 +435,7 @@ impl OutputModel {
         // update them; `active` keeps its capacity across calls.
         s.active.clear();
         let active = &mut s.active;
-        let confined =
-            self.scan_hinted(diag, &s.xn, q_lim, &mut s.dx, *hint, |k, q| active.push((k, q)));
+        let confined = collect_active(self, diag, &s.xn, q_lim, &mut s.dx, *hint, active);
         for &(k, q) in s.active.iter() {
             let w = p.kernel.weight(q);
             if w <= p.cutoff {
@@ -307,7 +463,11 @@ impl OutputModel {
             if diag {
                 self.diags[k * n..(k + 1) * n].copy_from_slice(f.metric.d());
                 self.nb.on_metric(n, k, &self.centers, &self.diags);
+                if n >= BLOCKED_FROM {
+                    self.refresh_block_d(k);
+                }
             }
+            self.refresh_lin(k);
         }
         *hint = best_i;
         if best_w <= p.w_gen {
@@ -338,9 +498,74 @@ impl OutputModel {
     }
 }
 
+/// The body of [`OutputModel::blend_with`], compiled for AVX2 and AVX as well and picked at
+/// run time: the screening and the local models then run in wider registers with the same
+/// operations in the same order (no fused multiply-adds), so the same bits on every machine.
+#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+fn blend_in(
+    out: &OutputModel,
+    xn: &[f64],
+    p: &LwprParams,
+    z: &mut [f64],
+    hint: &mut usize,
+) -> (f64, f64, bool) {
+    let q_lim = p.kernel.q_limit(p.cutoff);
+    let (mut sw, mut swy) = (0.0, 0.0);
+    let (mut best_q, mut best_k) = (f64::INFINITY, *hint);
+    // `z` holds two working vectors; the second is the distance scratch of full metrics.
+    let dxs = &mut z[out.n..];
+    let confined = out.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| {
+        if q < best_q {
+            (best_q, best_k) = (q, k);
+        }
+        if !out.trusted[k] {
+            return;
+        }
+        let w = p.kernel.weight(q);
+        if w <= p.cutoff {
+            return;
+        }
+        sw += w;
+        swy += w * out.local_value(k, xn);
+    });
+    *hint = best_k;
+    (sw, swy, confined)
+}
+
+#[cfg(test)]
+impl OutputModel {
+    /// Whether every derived array (screening copies, blocked layout, linear forms) equals
+    /// the one rebuilt from scratch from the fields, bit for bit.
+    pub(crate) fn derived_consistent(&self) -> bool {
+        let fresh = OutputModel::from_fields(self.n, self.fields.clone());
+        let b = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        b(&self.centers) == b(&fresh.centers)
+            && b(&self.diags) == b(&fresh.diags)
+            && b(&self.block_c) == b(&fresh.block_c)
+            && b(&self.block_d) == b(&fresh.block_d)
+            && b(&self.lin) == b(&fresh.lin)
+            && self.trusted == fresh.trusted
+    }
+}
+
+/// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`), compiled
+/// for AVX2 and AVX as well, like [`blend_in`].
+#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+fn collect_active(
+    out: &OutputModel,
+    diag: bool,
+    x: &[f64],
+    q_lim: f64,
+    dx: &mut [f64],
+    hint: usize,
+    active: &mut Vec<(usize, f64)>,
+) -> bool {
+    out.scan_hinted(diag, x, q_lim, dx, hint, |k, q| active.push((k, q)))
+}
+
 /// The screening pass over diagonal metrics, unrolled for the small input dimensions where
 /// loop overhead would dominate (this loop is most of the cost of a prediction).
-#[inline]
+#[inline(always)]
 fn scan_diagonal(
     n: usize,
     x: &[f64],
@@ -399,6 +624,72 @@ fn scan_any(
     }
 }
 
+/// The exhaustive diagonal screening over the blocked layout, block by block.
+#[inline(always)]
+fn scan_blocks(
+    n: usize,
+    x: &[f64],
+    block_c: &[f64],
+    block_d: &[f64],
+    n_fields: usize,
+    q_lim: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    let stride = n * LANES;
+    for (b, (cb, db)) in block_c.chunks_exact(stride).zip(block_d.chunks_exact(stride)).enumerate()
+    {
+        let q = block_quads(n, x, cb, db, q_lim);
+        visit_lanes(b, &q, n_fields, q_lim, &mut visit);
+    }
+}
+
+/// `q` of the `LANES` fields of one block (`cb`, `db`: its slices of the blocked layout),
+/// each lane summing `d_i (x_i − c_i)²` in dimension order exactly as [`diag_quad`] does (so
+/// a `q` below `q_lim` is bit for bit the one `quad_at` computes); the block is abandoned
+/// once every lane has reached `q_lim` after a multiple of 8 dimensions.
+#[inline(always)]
+fn block_quads(n: usize, x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> [f64; LANES] {
+    let x = &x[..n];
+    let mut q = [0.0f64; LANES];
+    let mut i = 0;
+    while i < n {
+        let end = (i + 8).min(n);
+        let lanes = cb[i * LANES..end * LANES].chunks_exact(LANES);
+        let dl = db[i * LANES..end * LANES].chunks_exact(LANES);
+        for ((&xt, c), d) in x[i..end].iter().zip(lanes).zip(dl) {
+            let (c, d): (&[f64; LANES], &[f64; LANES]) =
+                (c.try_into().expect("lanes"), d.try_into().expect("lanes"));
+            for l in 0..LANES {
+                let u = xt - c[l];
+                q[l] += d[l] * u * u;
+            }
+        }
+        i = end;
+        if q.iter().all(|&v| v >= q_lim) {
+            break;
+        }
+    }
+    q
+}
+
+/// Visits the lanes of block `b` below `q_lim`, in lane order; padding lanes (`k ≥ n_fields`)
+/// never.
+#[inline(always)]
+fn visit_lanes(
+    b: usize,
+    q: &[f64; LANES],
+    n_fields: usize,
+    q_lim: f64,
+    visit: &mut impl FnMut(usize, f64),
+) {
+    for (l, &ql) in q.iter().enumerate() {
+        let k = b * LANES + l;
+        if ql < q_lim && k < n_fields {
+            visit(k, ql);
+        }
+    }
+}
+
 /// `Σ_i d_i (x_i − c_i)²` in dimension order, or any value `≥ q_lim` once a partial sum
 /// after a multiple of 8 dimensions reaches it (the partial sums only grow). The one
 /// definition of `q` for diagonal metrics above 6 inputs, so the exhaustive scan and the
@@ -436,6 +727,79 @@ mod tests {
 
     fn scratch(p: &LwprParams) -> UpdateScratch {
         UpdateScratch::new(p, p.initial_metric().unwrap().storage_len())
+    }
+
+    /// The cached linear form of every field equals the projection-by-projection PLS
+    /// prediction, and the blocked screening finds exactly the fields a per-field quadratic
+    /// form finds, while fields are created, updated and pruned (5 and 9 inputs).
+    #[test]
+    fn linear_forms_and_blocked_screening_match_the_fields_they_are_derived_from() {
+        for n in [5usize, 9] {
+            let p = LwprParams::new(n, 1).init_d(3.0).w_gen(0.3).w_prune(0.6).max_projections(4);
+            let mut s = scratch(&p);
+            let mut out = OutputModel::new(n);
+            let mut state = 7u64;
+            let mut rnd = || {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+            };
+            let (mut removed, mut projections) = (0, 0);
+            for step in 0..3000 {
+                let x: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let y = x.iter().enumerate().map(|(i, v)| (i as f64 + 1.0) * v).sum::<f64>().sin();
+                let before = out.fields.len();
+                learn(&mut out, &p, &mut s, &x, y);
+                removed += usize::from(out.fields.len() < before);
+                if step % 100 == 0 {
+                    assert!(out.derived_consistent(), "n {n} step {step}");
+                }
+                let q: Vec<f64> = (0..n).map(|_| 1.2 * rnd()).collect();
+                let mut z = vec![0.0; n];
+                for (k, f) in out.fields.iter().enumerate() {
+                    let r = f.n_used();
+                    projections = projections.max(r);
+                    let reference = f.predict_local(&q, r, &mut z, |_, _| {});
+                    let cached = out.local_value(k, &q);
+                    assert!(
+                        (cached - reference).abs() <= 1e-12 * (1.0 + reference.abs()),
+                        "{cached} {reference}"
+                    );
+                }
+                let q_lim = p.kernel.q_limit(p.cutoff);
+                let mut found = Vec::new();
+                out.scan(true, &q, q_lim, &mut z, |k, qk| found.push((k, qk)));
+                let brute: Vec<usize> = (0..out.fields.len())
+                    .filter(|&k| {
+                        out.fields[k].metric.quad_between(
+                            &q,
+                            &out.fields[k].c,
+                            f64::INFINITY,
+                            &mut z,
+                        ) < q_lim
+                    })
+                    .collect();
+                assert_eq!(
+                    found.iter().map(|v| v.0).collect::<Vec<_>>(),
+                    brute,
+                    "n {n} step {step}"
+                );
+                for (k, qk) in found {
+                    let exact = out.fields[k].metric.quad_between(
+                        &q,
+                        &out.fields[k].c,
+                        f64::INFINITY,
+                        &mut z,
+                    );
+                    assert!((qk - exact).abs() <= 1e-12 * (1.0 + exact), "{qk} {exact}");
+                }
+            }
+            assert!(out.derived_consistent());
+            assert!(
+                removed > 0 && out.fields.len() > 8 && projections >= 3,
+                "{removed} {} {projections}",
+                out.fields.len()
+            );
+        }
     }
 
     fn learn(out: &mut OutputModel, p: &LwprParams, s: &mut UpdateScratch, x: &[f64], y: f64) {
