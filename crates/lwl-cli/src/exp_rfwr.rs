@@ -324,7 +324,18 @@ fn region_test(seen: &[usize]) -> Dataset {
     d
 }
 
-/// `rfwr-shift`: §4.3, Figure 8.
+/// Forgetting annealing rate of `rfwr-shift` (library default 0.9999).
+const SHIFT_TAU_LAMBDA: f64 = 0.999;
+/// Growth guard of `rfwr-shift` (library default 10): no field larger than `D_def`.
+const SHIFT_MAX_GROWTH: f64 = 1.0;
+
+/// `rfwr-shift`: §4.3, Figure 8. The paper chooses "all parameters as in 4.1" and gives no
+/// forgetting schedule; we run it with a long memory (`tau_lambda = 0.999`, so `λ` reaches
+/// `final_lambda` within a few thousand updates instead of the library's ~10⁵: with the
+/// library schedule a field's memory is still ~500 updates after the 10⁴ it receives in a
+/// phase, and fields at the overlap re-fit to the new region) and no field growth beyond
+/// `D_def` (`max_growth = 1`: fields that grow along the flat directions of T1 reach into
+/// T2). `--set` overrides both (docs/rfwr.md reports the library defaults too).
 pub fn shift(args: &ExperimentArgs) -> Result<Output> {
     let points = args.points.unwrap_or(50_000).max(1);
     let trials = args.trials.unwrap_or(10).max(1);
@@ -343,7 +354,10 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
         let seed = args.seed + t as u64;
         let mut rng = Pcg64::seed_from_u64(seed ^ 0x5A1F_0000);
         let noise = Normal::new(0.0, 0.1).expect("valid");
-        let mut model = paper_params(args, 2, 1e-7, seed, |p| p)?.build()?;
+        let mut model = paper_params(args, 2, 1e-7, seed, |p| {
+            p.tau_lambda(SHIFT_TAU_LAMBDA).max_growth(SHIFT_MAX_GROWTH)
+        })?
+        .build()?;
         let (mut curve, mut count) = (Vec::new(), Vec::new());
         let mut y_pred = [0.0];
         for (phase, &(lo, hi)) in REGIONS.iter().enumerate() {
@@ -377,19 +391,26 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
     writeln!(
         text,
         "rfwr-shift: {points} points on each of T1 = x1 in (-1,-0.2), T2 = (-0.4,0.4), \
-         T3 = (0.2,1), in turn; {trials} trials (seeds {}..)",
+         T3 = (0.2,1), in turn; {trials} trials (seeds {}..); tau_lambda {SHIFT_TAU_LAMBDA}, \
+         max_growth {SHIFT_MAX_GROWTH} unless --set",
         args.seed
     )?;
-    writeln!(text, "{:>8} {:>24} {:>24}", "region", "nMSE right after learned", "nMSE after T3")?;
+    writeln!(
+        text,
+        "{:>8} {:>24} {:>24} {:>6}",
+        "region", "nMSE right after learned", "nMSE after T3", "ratio"
+    )?;
+    let region_ratio: Vec<f64> = (0..3).map(|r| final_[r].0 / learned[r].0).collect();
     for r in 0..3 {
         writeln!(
             text,
-            "{:>8} {:>15.4} ± {:<6.4} {:>15.4} ± {:<6.4}",
+            "{:>8} {:>15.4} ± {:<6.4} {:>15.4} ± {:<6.4} {:>6.2}",
             format!("T{}", r + 1),
             learned[r].0,
             learned[r].1,
             final_[r].0,
-            final_[r].1
+            final_[r].1,
+            region_ratio[r]
         )?;
     }
     writeln!(
@@ -397,6 +418,36 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
         "T1∪T2∪T3 after T3: {all_m:.4} ± {all_s:.4} (ratio to the mean right-after value {:.2})",
         all_m / mean_learned
     )?;
+    writeln!(text, "\nper trial: nMSE right after learned / after T3, per region; union after T3")?;
+    writeln!(
+        text,
+        "{:>6} {:>17} {:>17} {:>17} {:>8} {:>6}",
+        "seed", "T1", "T2", "T3", "union", "ratio"
+    )?;
+    let mut per_trial = Vec::new();
+    for t in 0..trials {
+        let learned_t: Vec<f64> = (0..3).map(|r| after_learned[r][t]).collect();
+        let final_t: Vec<f64> = (0..3).map(|r| after_t3[r][t]).collect();
+        let ratio = all_after_t3[t] / lwl::metrics::mean(&learned_t);
+        let cell = |r: usize| format!("{:.4} / {:.4}", learned_t[r], final_t[r]);
+        writeln!(
+            text,
+            "{:>6} {:>17} {:>17} {:>17} {:>8.4} {:>6.2}",
+            args.seed + t as u64,
+            cell(0),
+            cell(1),
+            cell(2),
+            all_after_t3[t],
+            ratio
+        )?;
+        per_trial.push(json!({
+            "seed": args.seed + t as u64,
+            "nmse_each_after_learned": learned_t,
+            "nmse_each_after_t3": final_t,
+            "nmse_all_after_t3": all_after_t3[t],
+            "ratio_all_to_mean_learned": ratio,
+        }));
+    }
     writeln!(text, "\nnMSE per region after each phase (mean over trials)")?;
     writeln!(text, "{:>10} {:>10} {:>10} {:>10}", "after", "T1", "T2", "T3")?;
     let mut matrix = Vec::new();
@@ -450,6 +501,7 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
             "n_rfs_sd": curve_stats.iter().map(|s| s.1.1).collect::<Vec<_>>(),
         },
         "nmse_region_after_phase": matrix,
+        "trials_detail": per_trial,
         "nmse_each_after_learned_sd": learned.iter().map(|v| v.1).collect::<Vec<_>>(),
         "nmse_each_after_t3": final_.iter().map(|v| v.0).collect::<Vec<_>>(),
         "nmse_each_after_t3_sd": final_.iter().map(|v| v.1).collect::<Vec<_>>(),
@@ -458,6 +510,7 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
             "nmse_all_after_t3_sd": all_s,
             "nmse_each_after_learned": learned.iter().map(|v| v.0).collect::<Vec<_>>(),
             "ratio_all_to_mean_learned": all_m / mean_learned,
+            "ratio_each_after_t3_to_learned": region_ratio,
         },
     });
     Ok(Output { json, text })

@@ -326,10 +326,15 @@ impl Rfwr {
     /// field; keeping the old `β, P` was tried and learned more slowly). The paper
     /// prints the two-sided `|wMSE - m| > φ std` but motivates the rule by "excessively
     /// large" errors; we test one-sided so an unusually good field is never reset. Only
-    /// fields the current sample activated are candidates: a field that receives no data
-    /// keeps the statistics it had when it last passed the test, and re-testing it against
-    /// a population that moved elsewhere (a shifted input distribution, §4.3) would make
-    /// learning in one region destroy fields in another.
+    /// fields the current sample activated **above `w_gen`** are candidates (the threshold
+    /// at which §3.1.3 counts a sample as covered by a field): a field that receives no
+    /// data, or only data at its edge, keeps the statistics it had when it last passed the
+    /// test. Re-testing it against a population that moved elsewhere (a shifted input
+    /// distribution, §4.3: new, well-fitted fields lower the mean and spread of wMSE while
+    /// the old field's own wMSE is unchanged) would re-initialise it from a sample at its
+    /// edge, after which it holds only edge data and extrapolates them over the region it
+    /// used to own. Measured: `rfwr-shift` ratio 1.28 → 0.81, cross mean 0.0262 → 0.0259
+    /// (docs/rfwr.md).
     fn reinit_outliers(&mut self) {
         let penalty = self.params.penalty;
         let mature = self.min_samples;
@@ -352,9 +357,9 @@ impl Rfwr {
         }
         let limit = mean + self.params.outlier_phi * sd;
         for k in 0..self.fields.len() {
-            let active = self.scratch.w.get(k).is_some_and(|w| *w > 0.0);
+            let covers = self.scratch.w.get(k).is_some_and(|w| *w > self.params.w_gen);
             let f = &self.fields[k];
-            if active && f.w_sum >= mature && f.wmse(penalty).is_some_and(|v| v > limit) {
+            if covers && f.w_sum >= mature && f.wmse(penalty).is_some_and(|v| v > limit) {
                 self.reinit_field(k);
             }
         }

@@ -547,6 +547,36 @@ fn outlier_rule_reinitialises_active_outliers_only() {
 }
 
 #[test]
+fn outlier_rule_ignores_samples_at_the_edge_of_a_field() {
+    // A field activated at or below w_gen (0.1 by default) does not count the sample as
+    // its own (§3.1.3), so the sample cannot re-initialise it; just above w_gen it can.
+    let mut model = RfwrParams::new(2, 1).seed(3).build().unwrap();
+    let w_gen = model.params().w_gen;
+    let metric = Metric::scaled_identity(2, 25.0, false).unwrap();
+    for k in 0..12 {
+        let mut f =
+            Field::new(&[k as f64 * 0.1, 0.0], metric.clone(), &[1e-3; 3], 1, 0.995, 1000.0);
+        f.traces_on = true;
+        f.n_data = 100.0;
+        f.w_sum = 50.0;
+        f.e_out[0] = 0.5 + 0.01 * k as f64;
+        model.fields_mut().push(f);
+    }
+    model.fields_mut()[4].e_out[0] = 40.0;
+    let mut active = vec![0.0; 12];
+    for w in [1e-3, 0.05, w_gen] {
+        active[4] = w;
+        let before = model.clone();
+        model.run_outlier_rule(&active);
+        assert_eq!(model, before, "activation {w}");
+    }
+    active[4] = w_gen * 1.01;
+    model.run_outlier_rule(&active);
+    assert_eq!(model.stats().reinitialised, 1);
+    assert_eq!(model.fields()[4].e_out[0], 0.0);
+}
+
+#[test]
 fn pruning_removes_the_field_with_the_larger_determinant() {
     let mut model = RfwrParams::new(2, 1).update_d(false).build().unwrap();
     let mut yp = [0.0];
