@@ -515,3 +515,56 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
     });
     Ok(Output { json, text })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shift_args(sets: &[(&str, &str)]) -> ExperimentArgs {
+        ExperimentArgs {
+            name: "rfwr-shift".into(),
+            seed: 3,
+            trials: Some(2),
+            epochs: None,
+            points: Some(1500),
+            sets: sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            json: true,
+            runs: 1,
+        }
+    }
+
+    #[test]
+    fn shift_uses_its_documented_settings_and_reports_consistent_ratios() {
+        let out = shift(&shift_args(&[])).unwrap().json;
+        // The experiment's settings are exactly tau_lambda 0.999 and max_growth 1 ...
+        let explicit =
+            shift(&shift_args(&[("tau_lambda", "0.999"), ("max_growth", "1")])).unwrap().json;
+        assert_eq!(out, explicit);
+        // ... and --set overrides them.
+        let library =
+            shift(&shift_args(&[("tau_lambda", "0.9999"), ("max_growth", "10")])).unwrap().json;
+        assert_ne!(out["trials_detail"], library["trials_detail"]);
+        let trials = out["trials_detail"].as_array().unwrap();
+        assert_eq!(trials.len(), 2);
+        let col = |key: &str, r: usize| -> Vec<f64> {
+            trials.iter().map(|t| t[key][r].as_f64().unwrap()).collect()
+        };
+        for t in trials {
+            let learned: Vec<f64> =
+                (0..3).map(|r| t["nmse_each_after_learned"][r].as_f64().unwrap()).collect();
+            let ratio = t["nmse_all_after_t3"].as_f64().unwrap() / lwl::metrics::mean(&learned);
+            assert!((t["ratio_all_to_mean_learned"].as_f64().unwrap() - ratio).abs() < 1e-12);
+        }
+        let summary = &out["summary"];
+        for r in 0..3 {
+            let learned = lwl::metrics::mean(&col("nmse_each_after_learned", r));
+            let after = lwl::metrics::mean(&col("nmse_each_after_t3", r));
+            let got = summary["ratio_each_after_t3_to_learned"][r].as_f64().unwrap();
+            assert!((got - after / learned).abs() < 1e-12, "region {r}");
+            let shown = summary["nmse_each_after_learned"][r].as_f64().unwrap();
+            assert!((shown - learned).abs() < 1e-12);
+        }
+        // The last region is never trained on again, so it cannot change after it is learned.
+        assert_eq!(col("nmse_each_after_learned", 2), col("nmse_each_after_t3", 2));
+    }
+}
