@@ -364,16 +364,26 @@ impl Field {
     /// `v_r = v_(r+1) + û_r (β_r − p_r·v_(r+1))` with `v_(R+1) = 0`, and `b = v_1`:
     /// `O(r n)` (the forward recursion over `ds_r/dx` is `O(r² n)`).
     pub(crate) fn local_slope(&self, r_used: usize, slope: &mut [f64]) {
-        // Zipped loops: this also runs on deserialised fields not yet checked (see
-        // `OutputModel::refresh_block`), where lengths may disagree.
-        let v = slope;
-        v.iter_mut().for_each(|e| *e = 0.0);
+        with_dim!(self.c.len(), d => self.local_slope_in(d, r_used, slope))
+    }
+
+    #[inline(always)]
+    fn local_slope_in<D: Dim>(&self, d: D, r_used: usize, slope: &mut [f64]) {
+        // Checked slices, no panics: this also runs on deserialised fields not yet checked
+        // (see `OutputModel::refresh_block`), whose lengths may disagree.
+        let n = d.n();
+        let Some(v) = slope.get_mut(..n) else { return };
+        v.fill(0.0);
         for pj in self.proj[..r_used.min(self.proj.len())].iter().rev() {
+            let (Some(p), Some(u)) = (pj.p.get(..n), pj.u.get(..n)) else { return };
             let inv = if pj.u_norm > 0.0 { 1.0 / pj.u_norm } else { 0.0 };
-            let pv: f64 = v.iter().zip(&pj.p).map(|(a, b)| a * b).sum();
+            let mut pv = 0.0;
+            for i in 0..n {
+                pv += v[i] * p[i];
+            }
             let coef = (pj.beta - pv) * inv;
-            for (e, u) in v.iter_mut().zip(&pj.u) {
-                *e += u * coef;
+            for i in 0..n {
+                v[i] += u[i] * coef;
             }
         }
     }

@@ -83,6 +83,7 @@ pub struct Prediction {
     pub max_activation: Vec<f64>,
     /// Jacobian `dy_i/dx_j`, row-major `n_out × n_in`.
     pub jacobian: Vec<f64>,
+    slope: Vec<f64>,
     z: Vec<f64>,
     xn: Vec<f64>,
     sum_dw: Vec<f64>,
@@ -98,6 +99,7 @@ impl Prediction {
             conf: vec![0.0; n_out],
             max_activation: vec![0.0; n_out],
             jacobian: vec![0.0; n_in * n_out],
+            slope: vec![0.0; n_in],
             z: vec![0.0; n_in],
             xn: vec![0.0; n_in],
             sum_dw: vec![0.0; n_in],
@@ -369,7 +371,7 @@ impl Lwpr {
                 f.predict_local(&out.xn, r_used, &mut out.z, |r, s| {
                     var_factor += s * s / f.proj[r].ss
                 });
-                let yk = model.local_value(k, &out.xn);
+                let yk = model.local_value(k, &out.xn, &mut out.z);
                 let last = &f.proj[r_used - 1];
                 let sigma2 = if last.stat_w > 0.0 { last.e / last.stat_w } else { last.mse() };
                 sw += w;
@@ -392,8 +394,8 @@ impl Lwpr {
                     else {
                         continue;
                     };
-                    let yk = model.local_value(k, &out.xn);
-                    let slope = model.local_gradient(k);
+                    let yk = model.local_value(k, &out.xn, &mut out.z);
+                    model.local_gradient(k, &mut out.slope);
                     // dw/dx = dw/dq · 2 D (x − c).
                     for i in 0..n {
                         out.z[i] = out.xn[i] - f.c[i];
@@ -401,7 +403,7 @@ impl Lwpr {
                     f.metric.d_times(&out.z, &mut out.dw);
                     let dwdq = self.params.kernel.dweight_dq(q, w);
                     for i in 0..n {
-                        out.sum_wdy[i] += w * slope[i] + (yk - yhat) * dwdq * 2.0 * out.dw[i];
+                        out.sum_wdy[i] += w * out.slope[i] + (yk - yhat) * dwdq * 2.0 * out.dw[i];
                     }
                 }
             }

@@ -27,7 +27,8 @@ pub struct OutputModel {
     block_c: Vec<f64>,
     /// See `block_c`.
     block_d: Vec<f64>,
-    /// Each field's local model as one linear function, `[β_0, x_0, b]` (stride `2n + 1`)
+    /// Above [`BLOCKED_FROM`] inputs, each field's local model as one linear function,
+    /// `[β_0, x_0, b]` (stride `2n + 1`)
     /// with `b = Σ_r β_r ds_r/dx` ([`Field::local_slope`]): the PLS prediction
     /// `β_0 + Σ_r β_r s_r` is linear in `x − x_0`, so a prediction needs one dot product
     /// instead of `r` projections and deflations. Derived from the fields (not serialised),
@@ -125,7 +126,6 @@ impl OutputModel {
             self.diags.extend(std::iter::repeat_n(0.0, self.n));
         }
         self.trusted.push(f.trustworthy);
-        self.lin.resize(self.lin.len() + 2 * self.n + 1, 0.0);
         self.fields.push(f);
         let k = self.fields.len() - 1;
         if self.n >= BLOCKED_FROM {
@@ -135,8 +135,9 @@ impl OutputModel {
                 self.block_d.resize(len, 0.0);
             }
             self.refresh_block(k);
+            self.lin.resize(self.lin.len() + 2 * self.n + 1, 0.0);
+            self.refresh_lin(k);
         }
-        self.refresh_lin(k);
         self.nb.on_push(self.n, &self.centers, &self.diags);
     }
 
@@ -176,19 +177,25 @@ impl OutputModel {
         let (beta0, rest) = lin.split_first_mut().expect("stride ≥ 1");
         let (x0, b) = rest.split_at_mut(n);
         *beta0 = f.beta0;
-        for (d, &s) in x0.iter_mut().zip(&f.x0) {
-            *d = s;
+        if let Some(src) = f.x0.get(..n) {
+            x0.copy_from_slice(src);
         }
         f.local_slope(f.n_used(), b);
     }
 
-    /// The local model of field `k` at normalised `x`: `β_0 + b·(x − x_0)`, the one
+    /// The local model of field `k` at normalised `x` (`z`: scratch of length `n`), the one
     /// definition of a field's prediction in `predict`, `predict_with` and
-    /// `predict_detailed` (so that they agree bit for bit). Four partial sums keep the
-    /// dependency chain short.
+    /// `predict_detailed` (so that they agree bit for bit): above [`BLOCKED_FROM`] inputs
+    /// the cached `β_0 + b·(x − x_0)` with four partial sums (a short dependency chain),
+    /// else the projections themselves, which cost less than keeping `b` current on every
+    /// update.
     #[inline(always)]
-    pub(crate) fn local_value(&self, k: usize, x: &[f64]) -> f64 {
+    pub(crate) fn local_value(&self, k: usize, x: &[f64], z: &mut [f64]) -> f64 {
         let n = self.n;
+        if n < BLOCKED_FROM {
+            let f = &self.fields[k];
+            return f.predict_local(x, f.n_used(), z, |_, _| {});
+        }
         let lin = &self.lin[k * (2 * n + 1)..(k + 1) * (2 * n + 1)];
         let (x0, b) = lin[1..].split_at(n);
         let x = &x[..n];
@@ -206,11 +213,16 @@ impl OutputModel {
         lin[0] + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
     }
 
-    /// `b = dy/dx` of field `k`'s local model (normalised units), cached.
-    #[inline]
-    pub(crate) fn local_gradient(&self, k: usize) -> &[f64] {
+    /// `b = dy/dx` of field `k`'s local model (normalised units) into `slope`: the cached
+    /// one where [`OutputModel::local_value`] uses it.
+    pub(crate) fn local_gradient(&self, k: usize, slope: &mut [f64]) {
         let n = self.n;
-        &self.lin[k * (2 * n + 1) + 1 + n..(k + 1) * (2 * n + 1)]
+        if n < BLOCKED_FROM {
+            let f = &self.fields[k];
+            f.local_slope(f.n_used(), slope);
+        } else {
+            slope[..n].copy_from_slice(&self.lin[k * (2 * n + 1) + 1 + n..(k + 1) * (2 * n + 1)]);
+        }
     }
 
     fn remove(&mut self, k: usize) {
@@ -219,8 +231,8 @@ impl OutputModel {
         self.centers.drain(k * n..(k + 1) * n);
         self.diags.drain(k * n..(k + 1) * n);
         self.trusted.remove(k);
-        self.lin.drain(k * (2 * n + 1)..(k + 1) * (2 * n + 1));
         if n >= BLOCKED_FROM {
+            self.lin.drain(k * (2 * n + 1)..(k + 1) * (2 * n + 1));
             // Every later field moves down one lane (pruning is rare; this is O(fields · n)).
             let len = self.fields.len().div_ceil(LANES) * n * LANES;
             self.block_c.truncate(len);
@@ -467,7 +479,9 @@ impl OutputModel {
                     self.refresh_block_d(k);
                 }
             }
-            self.refresh_lin(k);
+            if n >= BLOCKED_FROM {
+                self.refresh_lin(k);
+            }
         }
         *hint = best_i;
         if best_w <= p.w_gen {
@@ -513,7 +527,7 @@ fn blend_in(
     let (mut sw, mut swy) = (0.0, 0.0);
     let (mut best_q, mut best_k) = (f64::INFINITY, *hint);
     // `z` holds two working vectors; the second is the distance scratch of full metrics.
-    let dxs = &mut z[out.n..];
+    let (zs, dxs) = z.split_at_mut(out.n);
     let confined = out.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| {
         if q < best_q {
             (best_q, best_k) = (q, k);
@@ -526,7 +540,7 @@ fn blend_in(
             return;
         }
         sw += w;
-        swy += w * out.local_value(k, xn);
+        swy += w * out.local_value(k, xn, zs);
     });
     *hint = best_k;
     (sw, swy, confined)
@@ -731,10 +745,10 @@ mod tests {
 
     /// The cached linear form of every field equals the projection-by-projection PLS
     /// prediction, and the blocked screening finds exactly the fields a per-field quadratic
-    /// form finds, while fields are created, updated and pruned (5 and 9 inputs).
+    /// form finds, while fields are created, updated and pruned (7 and 9 inputs).
     #[test]
     fn linear_forms_and_blocked_screening_match_the_fields_they_are_derived_from() {
-        for n in [5usize, 9] {
+        for n in [7usize, 9] {
             let p = LwprParams::new(n, 1).init_d(3.0).w_gen(0.3).w_prune(0.6).max_projections(4);
             let mut s = scratch(&p);
             let mut out = OutputModel::new(n);
@@ -759,7 +773,7 @@ mod tests {
                     let r = f.n_used();
                     projections = projections.max(r);
                     let reference = f.predict_local(&q, r, &mut z, |_, _| {});
-                    let cached = out.local_value(k, &q);
+                    let cached = out.local_value(k, &q, &mut z);
                     assert!(
                         (cached - reference).abs() <= 1e-12 * (1.0 + reference.abs()),
                         "{cached} {reference}"
