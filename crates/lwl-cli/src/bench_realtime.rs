@@ -63,6 +63,12 @@ pub struct RealtimeArgs {
     /// Activation below which a new field is created.
     #[arg(long, default_value_t = 0.2)]
     pub w_gen: f64,
+    /// Run the measuring threads under the real-time FIFO scheduler at this priority
+    /// (1-99, Linux; needs root or CAP_SYS_NICE) with all memory locked, as a robot's control
+    /// thread runs: other processes and kernel threads then cannot preempt them. 0: the
+    /// normal scheduler.
+    #[arg(long, default_value_t = 0)]
+    pub rt_priority: i32,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -132,6 +138,9 @@ pub struct RealtimeReport {
     pub published: u64,
     /// Whether pinning the threads to cores succeeded.
     pub pinned: bool,
+    /// FIFO priority the measuring threads ran at (0: normal scheduler, or `--rt-priority`
+    /// was refused).
+    pub rt_priority: i32,
 }
 
 struct Stream {
@@ -211,6 +220,32 @@ fn pin(core: usize) -> bool {
     }
 }
 
+/// Puts the current thread under `SCHED_FIFO` at `priority` and locks the process's memory
+/// (current and future pages, so no page fault interrupts a call); returns the priority in
+/// force (0 when `priority` is 0 or the system refused).
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+fn realtime_priority(priority: i32) -> i32 {
+    if priority <= 0 {
+        return 0;
+    }
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: plain system calls on the calling thread/process with a valid, initialised
+    // argument; failure is reported through the return value only.
+    let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+    if !ok {
+        return 0;
+    }
+    // SAFETY: as above; locking memory changes no Rust-visible state.
+    unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    priority
+}
+
+#[cfg(not(target_os = "linux"))]
+fn realtime_priority(_priority: i32) -> i32 {
+    0
+}
+
 fn median_clone_ms(m: &Lwpr) -> f64 {
     let mut t: Vec<f64> = (0..5)
         .map(|_| {
@@ -232,6 +267,9 @@ pub fn realtime(args: &RealtimeArgs) -> Result<RealtimeReport> {
     }
     if args.seconds.is_nan() || args.seconds <= 0.0 {
         bail!("--seconds must be positive");
+    }
+    if !(0..=99).contains(&args.rt_priority) {
+        bail!("--rt-priority must be 0 (off) or 1-99, got {}", args.rt_priority);
     }
     let stream = load_arm7(&args.data)?;
     let mut model = arm7_model(&stream, args.init_d, args.init_alpha, args.w_gen)?;
@@ -263,6 +301,7 @@ fn one_core(
     clone_ms: f64,
 ) -> Result<RealtimeReport> {
     let pinned = pin(0);
+    let rt = realtime_priority(args.rt_priority);
     let (mut ucur, mut lcur) = (Cursor::new(7), Cursor::new(7));
     let (mut yp, mut y, mut q) = ([0.0; 7], [0.0; 7], [0.0; 21]);
     let mut up_ns = Vec::with_capacity(1 << 16);
@@ -302,6 +341,7 @@ fn one_core(
         clone_ms,
         0,
         pinned,
+        rt,
     ))
 }
 
@@ -319,10 +359,12 @@ fn two_cores(
     let mut publisher =
         Publisher::new(model, args.publish_every, Duration::from_millis(args.publish_ms));
     let reader = publisher.reader();
+    let rt_priority = args.rt_priority;
     let controller = {
         let (s, now_at, stop) = (Arc::clone(&s), Arc::clone(&now_at), Arc::clone(&stop));
         std::thread::spawn(move || {
             let pinned = pin(1);
+            let rt = realtime_priority(rt_priority);
             let mut cur = Cursor::new(7);
             let (mut y, mut q) = ([0.0; 7], [0.0; 21]);
             let mut ns = Vec::with_capacity(1 << 22);
@@ -342,10 +384,11 @@ fn two_cores(
                 ns.push(t.elapsed().as_nanos() as u64);
                 res.expect("lookup of a finite stream sample");
             }
-            (ns, cur, start.elapsed().as_secs_f64(), pinned)
+            (ns, cur, start.elapsed().as_secs_f64(), pinned, rt)
         })
     };
     let pinned = pin(0);
+    let rt = realtime_priority(args.rt_priority);
     let mut cur = Cursor::new(7);
     let mut yp = [0.0; 7];
     let mut up_ns = Vec::with_capacity(1 << 16);
@@ -366,7 +409,7 @@ fn two_cores(
     }
     let wall = start.elapsed().as_secs_f64();
     stop.store(true, Ordering::Relaxed);
-    let (look_ns, lcur, look_wall, pinned_c) = controller.join().expect("controller thread");
+    let (look_ns, lcur, look_wall, pinned_c, rt_c) = controller.join().expect("controller thread");
     Ok(report(
         2,
         use_nb,
@@ -379,6 +422,7 @@ fn two_cores(
         clone_ms,
         publisher.version(),
         pinned && pinned_c,
+        rt.min(rt_c),
     ))
 }
 
@@ -394,6 +438,7 @@ fn report(
     clone_ms: f64,
     published: u64,
     pinned: bool,
+    rt_priority: i32,
 ) -> RealtimeReport {
     let lookup = Latency::from_nanos(look_ns);
     let searches = (lcur.confined() + lcur.exhaustive()).max(1);
@@ -411,6 +456,7 @@ fn report(
         clone_ms,
         published,
         pinned,
+        rt_priority,
     }
 }
 
@@ -582,10 +628,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 return Ok(());
             }
             println!(
-                "arm7, one LWPR model, 21 inputs, 7 outputs; {} core(s){}, neighbour lists {}",
+                "arm7, one LWPR model, 21 inputs, 7 outputs; {} core(s){}, neighbour lists {}, {}",
                 r.cores,
                 if r.pinned { " (pinned)" } else { " (not pinned)" },
-                if r.neighbours { "on" } else { "off" }
+                if r.neighbours { "on" } else { "off" },
+                if r.rt_priority > 0 {
+                    format!("SCHED_FIFO priority {}", r.rt_priority)
+                } else {
+                    "normal scheduler".to_string()
+                }
             );
             println!(
                 "  fields per output {:?}, mean neighbours {:.1}, lookups confined {:.1}%",
