@@ -33,6 +33,22 @@ impl MetricScratch {
 /// rule; at the default `init_lambda = 0.999` that is 100 samples.
 const LOO_START_FRACTION: f64 = 0.1;
 
+/// Largest share of the weight a projection's leave-one-out statistics have not counted
+/// (its first samples), relative to the weight they have counted, that enters the `W` of
+/// its cost `J = E/W` by default: `W = stat_w + min(W^(n+1) − stat_w, 0.3·stat_w)`. The
+/// uncapped `W^(n+1)` (`reference_steps`) is the narrowing pressure that frees a field
+/// created wider than the data (see `Field::loo_statistics`); uncapped it also never fades
+/// for a field that receives little weight after its creation — in 21-D arm7 a young
+/// field has seen `W^(n+1) ≈ 3` of which the statistics counted 1 after 140 updates, a
+/// 67 % bias — and arm7 fields narrow without end (2,000-2,300 fields per torque, nMSE
+/// 2.0 after 1 epoch, with only this component of `reference_steps`). Capped at 30 % the
+/// bias is the reference's while the field is young on dense data (the global cross10d
+/// field: 10 counted of 19 at its first metric update, 73 of 81 a hundred updates later)
+/// and at most 30 % elsewhere. Measured (with the other default rules, seed 1, 1 epoch):
+/// arm7 21-D 0.149 at cap 0.3, 0.180 at 0.5, 2.05 uncapped; cross10d seeds 1-3 0.0050
+/// 0.0085 0.0069 at 0.3, 0.0060 0.010 0.012 at 0.15.
+const MAX_UNCOUNTED_WEIGHT: f64 = 0.3;
+
 /// Effective samples a projection must have seen, at forgetting factor `lambda`, before its
 /// leave-one-out statistics start: `0.1/(1 − λ)`, at least `n_in`. Without forgetting
 /// (`λ = 1`) there is no memory window (the reference's rule would never start): `n_in`,
@@ -52,6 +68,9 @@ const MAX_LEVERAGE: f64 = 0.99;
 const LOG_ALPHA_MIN: f64 = -10.0;
 /// Largest relative decrease of a diagonal entry of a *diagonal* `M` in one step.
 const MAX_RELATIVE_DIAGONAL_STEP: f64 = 0.3;
+/// Largest relative growth of `|M_kl|` (a narrowing) in one step by default, unless the
+/// step is within `0.1·max|M|` (see [`StepRule::growth_limit`]).
+const MAX_RELATIVE_GROWTH: f64 = 0.3;
 const LOG_ALPHA_MAX: f64 = 10.0;
 
 /// `Σ_i ∂J_1,r/∂w` and (for IDBD) `Σ_i ∂²J_1,r/∂w²` summed over the projections.
@@ -89,21 +108,22 @@ impl Field {
     /// Updates the leave-one-out statistics of every projection (Table 3) and returns the
     /// derivatives of the cost with respect to the weight of the current sample.
     ///
-    /// By default `W` here is the forgetting sum of the weights since the statistics started
-    /// (after `n_in` samples), so that `J = E/W` is the mean leave-one-out error of the
-    /// samples it counts. With `reference` (`reference_steps`) `W` is Table 3's `W^(n+1)`,
+    /// `E`, `H`, `R` accumulate from [`loo_start`] on (`0.1/(1 − λ)` samples, the reference
+    /// library's rule). With `reference` (`reference_steps`) `W` is Table 3's `W^(n+1)`,
     /// the symbol of Table 2: the field's forgetting sum of *all* weights since its creation
-    /// (`Field::w_sum`), while `E`, `H`, `R` accumulate only from [`loo_start`] on — the
-    /// reference library's combination. `J =
+    /// (`Field::w_sum`) — the reference library's combination. By default `W` is the weight
+    /// the statistics counted (`stat_w`) plus at most [`MAX_UNCOUNTED_WEIGHT`]` · stat_w` of
+    /// the rest of `W^(n+1)`: the same pressure while it is small, bounded where it would
+    /// not fade (arm7). `J =
     /// E/W` then counts the first samples of a field with zero error, a transient that leans
     /// `∂J/∂w = (e_cv² − …)/W − E/W²` towards narrowing while the field is young and fades as
     /// forgetting discounts those samples. That transient is what moves a field created much
     /// wider than the data off the plateau where its leave-one-out cost hardly depends on its
     /// size: on cross10d with `init_d = 0.25` the batch cost of the one global field is within
     /// 1 % for `D` from `0.1 I` to `I` and *falls* slightly as the field widens for most
-    /// centres, so the default gradient keeps one global field on 2 seeds in 3 (nMSE 1.0).
-    /// The same pressure makes fields narrow without bound on other data (arm7: thousands of
-    /// fields), hence off by default.
+    /// centres, so with `W = stat_w` (the mean error of the samples counted, no pressure) the
+    /// gradient kept one global field on 2 seeds in 3 (nMSE 1.0). Uncapped, the same
+    /// pressure makes fields narrow without bound on other data (arm7: thousands of fields).
     fn loo_statistics(
         &mut self,
         w: f64,
@@ -116,7 +136,7 @@ impl Field {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
-        let start = if reference { loo_start(lam, n) } else { n as f64 };
+        let start = loo_start(lam, n);
         let field_w = self.w_sum;
         let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
         for r in 0..n_proj {
@@ -150,7 +170,11 @@ impl Field {
                 self.sum_e2 = lam * self.sum_e2 + w * e * e;
                 self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
             }
-            let big_w = if reference { field_w } else { pj.stat_w };
+            let big_w = if reference {
+                field_w
+            } else {
+                pj.stat_w + (field_w - pj.stat_w).clamp(0.0, MAX_UNCOUNTED_WEIGHT * pj.stat_w)
+            };
             let ps = p_inv * s;
             let inv_w = 1.0 / big_w;
             let mut dj =
@@ -208,14 +232,16 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        let big_w = if p.reference_steps { self.w_sum } else { self.proj[0].stat_w };
-        let pen_scale = w / big_w * p.penalty / n as f64;
+        // Table 3's W^(n+1) in the penalty's weight `w/W` (both rule sets: with the
+        // statistics' `stat_w` the default rules lose cross2d, stream 100,000 seed 2, 0.0133
+        // → 0.0168, 500 × 20 seed 4 0.0291 → 0.0345).
+        let pen_scale = w / self.w_sum * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
         let rule = StepRule {
             meta: p.meta,
             meta_rate: p.meta_rate,
             max_step,
-            one_sided: p.reference_steps,
+            max_growth: if p.reference_steps { f64::INFINITY } else { MAX_RELATIVE_GROWTH },
         };
         if self.metric.is_diagonal() {
             // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
@@ -320,12 +346,10 @@ fn full_steps<const META: bool>(
                 }
                 None => (0.0, None),
             };
-            // With `reference_steps` no relative cap on the diagonal: in a full `M` a
-            // diagonal entry is not the width along an axis, and narrowing the field along a
-            // direction that is not an axis must lower some (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
-            let limit =
-                if j == 0 && !rule.one_sided { rule.diagonal_limit(mkl) } else { rule.max_step };
-            steps[j] = rule.step(g, g2, limit, mkl, &mut alpha_row[j], h);
+            // No relative cap on the diagonal: in a full `M` a diagonal entry is not the width
+            // along an axis, and narrowing the field along a direction that is not an axis
+            // must lower some (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
+            steps[j] = rule.step(g, g2, rule.max_step, mkl, &mut alpha_row[j], h);
         }
     }
 }
@@ -335,12 +359,12 @@ struct StepRule {
     meta: bool,
     meta_rate: f64,
     max_step: f64,
-    /// Refuse only steps that shrink `|M_kl|` (`reference_steps`), else any large step.
-    one_sided: bool,
+    /// Largest growth of `|M_kl|` relative to itself (∞ with `reference_steps`).
+    max_growth: f64,
 }
 
 impl StepRule {
-    /// Step limit of `M_kk` of a diagonal metric (with `one_sided`, of its decrease), where
+    /// Limit of the decrease of `M_kk` of a diagonal metric in one step, where
     /// `M_kk = √D_kk` is the inverse width along axis `k`: besides `0.1·max|M|`, at most
     /// `30 %` of itself, so that a noisy gradient cannot drive `M_kk` into the stationary
     /// point `M_kk = 0` (a field infinitely wide along `k` whose gradient there vanishes) in a
@@ -352,23 +376,41 @@ impl StepRule {
         self.max_step.min(MAX_RELATIVE_DIAGONAL_STEP * m_kk.abs())
     }
 
+    /// Largest growth of `|M_kl|` (a narrowing step) taken: `max(0.3·|M_kl|, 0.1·max|M|)` by
+    /// default, unbounded with `reference_steps`. The reference takes every narrowing step,
+    /// which lets a field created wider than the data narrow at once, but a field whose
+    /// noisy gradient asks for narrowing then shrinks by any factor in one step: on arm7
+    /// (21-D, 1 epoch, seed 1, the other default rules) 500-1,230 fields per torque and
+    /// nMSE 0.149 with this bound, 2.05 and 2,450-2,630 fields without it. An entry may
+    /// always grow by `0.1·max|M|`, so that an off-diagonal entry at 0 and a small diagonal
+    /// entry can still move. Our addition.
+    #[inline]
+    fn growth_limit(&self, m: f64) -> f64 {
+        // ∞·0 would be NaN (and `NaN.max(x)` is `x`): the reference bound is ∞ from 0 too.
+        if self.max_growth == f64::INFINITY {
+            f64::INFINITY
+        } else {
+            (self.max_growth * m.abs()).max(self.max_step)
+        }
+    }
+
     /// The change to subtract from `M_kl` (currently `m`), updating its learning rate
     /// `alpha` (and with IDBD its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
     /// `h ← h [1 − α g2]⁺ − α g`); a non-finite gradient is ignored.
     ///
-    /// A step larger than `limit` is not taken and halves the learning rate instead. With
-    /// `one_sided` (`reference_steps`) only a step that would *shrink* `|M_kl|` by more than
-    /// `limit` is refused — the reference library's rule (it refuses decreases of `M_kl`;
+    /// A step that would *shrink* `|M_kl|` by more than `limit` is not taken and halves the
+    /// learning rate instead — the reference library's rule (it refuses decreases of `M_kl`;
     /// measuring `|M_kl|` makes it independent of the arbitrary sign of an off-diagonal
-    /// entry): a step that grows `|M_kl|` narrows the field and is always taken. Shrinking `M`
+    /// entry). A step that grows `|M_kl|` narrows the field; it is refused (and halves `α`)
+    /// only beyond [`StepRule::growth_limit`], never with `reference_steps`. Shrinking `M`
     /// is what destroys a field (towards `M = 0`, infinitely wide, with a vanishing
     /// gradient); narrowing lowers the field's activations and with them its gradient `∝ w`,
-    /// though not always enough (arm7, see `LwprParams::reference_steps`). The two-sided
-    /// rule stops a wide field from ever narrowing: the leave-one-out cost of a field
-    /// covering all of cross10d is flat in its size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to 1 %),
-    /// so its gradient is mostly noise, and every large narrowing step was refused and halved
-    /// `α` (92 of the 163 refusals of the first 30 updates on seed 1), which left one global
-    /// field for good.
+    /// though not always enough (arm7, see `growth_limit`). A rule that refuses large steps
+    /// both ways at `0.1·max|M|` (this crate's former default) stops a wide field from ever
+    /// narrowing: the leave-one-out cost of a field covering all of cross10d is flat in its
+    /// size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to 1 %), so its gradient is mostly noise, and
+    /// every large narrowing step was refused and halved `α` (92 of the 163 refusals of the
+    /// first 30 updates on seed 1), which left one global field for good.
     #[inline]
     fn step(
         &self,
@@ -382,15 +424,12 @@ impl StepRule {
         if !g.is_finite() {
             return 0.0;
         }
-        // The part of a step `M ← M − step` towards 0 (a step from 0 only grows |M|).
-        let shrink = |step: f64| {
-            if !self.one_sided {
-                step.abs()
-            } else if m == 0.0 {
-                -step.abs()
-            } else {
-                step * m.signum()
-            }
+        // The part of a step `M ← M − step` towards 0 (a step from 0 only grows |M|);
+        // negative for a growth of |M|.
+        let shrink = |step: f64| if m == 0.0 { -step.abs() } else { step * m.signum() };
+        let refused = |step: f64| {
+            let toward_zero = shrink(step);
+            toward_zero > limit || -toward_zero > self.growth_limit(m)
         };
         match h {
             Some(h) => {
@@ -404,7 +443,7 @@ impl StepRule {
                 };
                 *alpha = (*alpha * factor).clamp(LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
                 let step = *alpha * g;
-                if shrink(step) > limit {
+                if refused(step) {
                     *alpha *= 0.5;
                     return 0.0;
                 }
@@ -414,7 +453,7 @@ impl StepRule {
             }
             None => {
                 let step = *alpha * g;
-                if shrink(step) > limit {
+                if refused(step) {
                     *alpha *= 0.5;
                     return 0.0;
                 }
@@ -471,18 +510,43 @@ mod tests {
         (pj, p_inv, w.iter().sum())
     }
 
+    /// The `reference_steps` rule: narrowing unbounded.
     fn rule(max_step: f64) -> StepRule {
-        StepRule { meta: false, meta_rate: 0.0, max_step, one_sided: true }
+        StepRule { meta: false, meta_rate: 0.0, max_step, max_growth: f64::INFINITY }
     }
 
     #[test]
-    fn without_reference_steps_any_large_step_is_refused() {
-        let r = StepRule { one_sided: false, ..rule(0.1) };
-        for (g, m) in [(0.5, 1.0), (-0.5, 1.0), (0.5, 0.0)] {
-            let mut alpha = 1.0;
-            assert_eq!(r.step(g, 0.0, 0.1, m, &mut alpha, None), 0.0);
-            assert_eq!(alpha, 0.5);
-        }
+    fn by_default_a_narrowing_step_grows_an_entry_by_at_most_30_percent() {
+        let r = StepRule { max_growth: MAX_RELATIVE_GROWTH, ..rule(0.1) };
+        assert_eq!(r.growth_limit(2.0), 0.6);
+        // Small entries may always move by 0.1·max|M|.
+        assert_eq!(r.growth_limit(0.1), 0.1);
+        assert_eq!(r.growth_limit(0.0), 0.1);
+        // M = 2: subtracting −0.7 grows it by 35 %: refused, α halved; −0.5 (25 %) taken.
+        let mut alpha = 1.0;
+        assert_eq!(r.step(-0.7, 0.0, 0.1, 2.0, &mut alpha, None), 0.0);
+        assert_eq!(alpha, 0.5);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(-0.5, 0.0, 0.1, 2.0, &mut alpha, None), -0.5);
+        assert_eq!(alpha, 1.0);
+        // A negative entry grows when the step is positive.
+        assert_eq!(r.step(0.7, 0.0, 0.1, -2.0, &mut alpha, None), 0.0);
+        assert_eq!(r.step(0.25, 0.0, 0.1, -2.0, &mut alpha, None), 0.125);
+        // From 0: at most 0.1·max|M| either way.
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.2, 0.0, 0.1, 0.0, &mut alpha, None), 0.0);
+        assert_eq!(r.step(-0.1, 0.0, 0.1, 0.0, &mut alpha, None), -0.05);
+        // The shrink limit is unchanged; the reference rule takes the 35 % growth.
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.2, 0.0, 0.1, 2.0, &mut alpha, None), 0.0);
+        let mut alpha = 1.0;
+        assert_eq!(rule(0.1).step(-0.7, 0.0, 0.1, 2.0, &mut alpha, None), -0.7);
+        assert_eq!(rule(0.1).growth_limit(0.0), f64::INFINITY);
+        // With IDBD a refused growth leaves the trace alone.
+        let mr = StepRule { meta: true, meta_rate: 0.0, ..r };
+        let (mut alpha, mut h) = (1.0, 0.5);
+        assert_eq!(mr.step(-0.7, 0.0, 0.1, 2.0, &mut alpha, Some(&mut h)), 0.0);
+        assert_eq!((alpha, h), (0.5, 0.5));
     }
 
     #[test]
@@ -509,7 +573,7 @@ mod tests {
         // Same rule with IDBD (θ = 0 keeps α fixed but for the halving).
         let mut h = 0.0;
         let mut alpha = 1.0;
-        let mr = StepRule { meta: true, meta_rate: 0.0, max_step: 0.1, one_sided: true };
+        let mr = StepRule { meta: true, meta_rate: 0.0, ..rule(0.1) };
         assert_eq!(mr.step(0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), 0.0);
         assert_eq!((alpha, h), (0.5, 0.0));
         assert_eq!(mr.step(-0.5, 0.0, 0.1, 1.0, &mut alpha, Some(&mut h)), -0.25);
@@ -539,11 +603,11 @@ mod tests {
         assert_eq!(loo_start(1.0, 3), 3.0);
     }
 
-    #[test]
-    fn the_cost_is_normalised_by_all_weights_of_the_field() {
-        // A 1-D field fed y = x + noise: its statistics start after loo_start samples; the
-        // returned ∂J/∂w must use W = the field's w_sum (Table 3's W^(n+1)), not the sum of
-        // weights since the statistics started.
+    /// A 1-D field fed y = x + noise: its statistics start after loo_start samples; the
+    /// returned ∂J/∂w must use `W` = the field's `w_sum` (Table 3's `W^(n+1)`) with
+    /// `reference`, else `stat_w + min(w_sum − stat_w, 0.3·stat_w)`. Returns how many updates
+    /// the cap bound and how many it did not.
+    fn check_cost_normalisation(reference: bool) -> (usize, usize) {
         let metric = crate::metric::Metric::diagonal(&[1.0]).unwrap();
         let mut f = Field::new(&[0.0], metric, 1, 1.0, false, 0.99, 1e-10);
         let mut trace = Trace::new(1, 1);
@@ -554,6 +618,7 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let mut last = None;
+        let (mut capped, mut free) = (0, 0);
         for i in 0..60 {
             let x = rnd();
             let y = x + 0.1 * rnd();
@@ -561,7 +626,7 @@ mod tests {
             f.update_regression(&[x], y, w, false, &mut trace);
             let (e_old, h_old, r_old) = (f.proj[0].e, f.proj[0].h, f.proj[0].r);
             let lev = w * trace.s[0] * trace.s[0] / f.proj[0].ss;
-            let d = f.loo_statistics(w, &trace, false, false, true, &mut a);
+            let d = f.loo_statistics(w, &trace, false, false, reference, &mut a);
             let started = f.proj[0].n_data > loo_start(f.lambda, 1);
             assert_eq!(d.active, started && lev < MAX_LEVERAGE, "update {i}");
             if !d.active && started {
@@ -570,11 +635,20 @@ mod tests {
             if !started {
                 assert_eq!((f.proj[0].e, f.proj[0].stat_w), (0.0, 0.0));
             } else {
-                // Table 3 by hand with W = w_sum.
+                // Table 3 by hand with the rule's W.
                 let (s, e) = (trace.s[0], trace.res[1]);
                 let p_inv = 1.0 / f.proj[0].ss;
                 let e_cv = e / (1.0 - w * p_inv * s * s);
-                let big_w = f.w_sum;
+                let (stat_w, w_sum) = (f.proj[0].stat_w, f.w_sum);
+                let big_w = if reference {
+                    w_sum
+                } else if w_sum - stat_w > 0.3 * stat_w {
+                    capped += 1;
+                    1.3 * stat_w
+                } else {
+                    free += 1;
+                    w_sum
+                };
                 let want = e_cv * e_cv / big_w
                     - 2.0 * p_inv * s * e * h_old / big_w
                     - 2.0 * (p_inv * s).powi(2) * r_old / big_w
@@ -590,6 +664,18 @@ mod tests {
             f.anneal_lambda(1.0, 0.99);
         }
         assert!(last.is_some());
+        (capped, free)
+    }
+
+    #[test]
+    fn the_reference_cost_is_normalised_by_all_weights_of_the_field() {
+        check_cost_normalisation(true);
+    }
+
+    #[test]
+    fn by_default_the_uncounted_weight_in_the_cost_is_capped_at_30_percent() {
+        let (capped, free) = check_cost_normalisation(false);
+        assert!(capped > 0 && free > 0, "capped {capped}, free {free}");
     }
 
     #[test]
