@@ -40,7 +40,7 @@ pub enum InitD {
 /// | `cutoff` | 0.001 | fields activated at most this much are skipped in update and prediction |
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
 /// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
-/// | `reference_steps` | false | the reference library's metric-step rules (one-sided step limit, Table 3's `W^(n+1)`, statistics from `0.1/(1 − λ)` samples): lets a field created far wider than the data narrow |
+/// | `reference_steps` | false | the reference library's metric-step rules unbounded: every narrowing step taken and Table 3's `W^(n+1)` in the cost uncapped (by default both are bounded at 30 %) |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -91,10 +91,14 @@ pub struct LwprParams {
     pub max_projections: usize,
     /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
     pub direction_terms: bool,
-    /// The reference library's metric-step rules (see `lwpr/metric.rs`): a step is refused
-    /// only when it would shrink `|M_kl|` by more than `0.1·max|M|` (narrowing is always
-    /// taken), a full `M` has no relative cap on its diagonal, `W` in Table 3 is the field's
-    /// `W^(n+1)`, and the leave-one-out statistics start after `0.1/(1 − λ)` samples.
+    /// The reference library's metric-step rules, unbounded (see `lwpr/metric.rs`). Both rule
+    /// sets refuse a step that would shrink `|M_kl|` by more than `0.1·max|M|`, put no
+    /// relative cap on the diagonal of a full `M`, start the leave-one-out statistics after
+    /// `0.1/(1 − λ)` samples and use the field's `W^(n+1)` in the penalty. With
+    /// `reference_steps` every narrowing step is taken and the cost is `E/W^(n+1)`; by
+    /// default a narrowing step grows `|M_kl|` by at most `max(30 %, 0.1·max|M|)` and the
+    /// weight the statistics have not counted enters `W` up to 30 % of the weight they have
+    /// (unbounded, both make arm7 fields narrow without end: 2,000-2,600 fields per torque).
     #[serde(default)]
     pub reference_steps: bool,
     /// Input divisors.
