@@ -29,17 +29,19 @@ for section in $sections; do
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $RS --json | summary "cross2d 500x20 ref+reference_steps seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $RS --json | summary "cross2d stream ref+reference_steps seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $RS --json | summary "cross10d ref+reference_steps seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $RS --json | summary "cross20d ref+reference_steps seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
       ;;
     arm)
+      $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 $ARMSET --json | summary "arm7 21-D shuffle 1 epoch"
+      $LWL eval --algo lwpr $ARM --epochs 1 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 1 epoch"
       $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 $ARMSET --json | summary "arm7 21-D shuffle 5 epochs"
       $LWL eval --algo lwpr $ARM --epochs 5 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 5 epochs"
-      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 $ARMSET --json | summary "arm7 50-D shuffle 5 epochs"
+      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 --set init_d=0.1 --set init_alpha=1000 --json | summary "arm7 50-D shuffle 5 epochs, init_d 0.1"
       $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=10 --json | summary "arm7 21-D shuffle 5 epochs, init_d 0.2, init_alpha 10"
       ;;
     latency)
