@@ -43,10 +43,11 @@ const LOO_START_FRACTION: f64 = 0.1;
 /// 67 % bias — and arm7 fields narrow without end (2,000-2,300 fields per torque, nMSE
 /// 2.0 after 1 epoch, with only this component of `reference_steps`). Capped at 30 % the
 /// bias is the reference's while the field is young on dense data (the global cross10d
-/// field: 10 counted of 19 at its first metric update, 73 of 81 a hundred updates later)
-/// and at most 30 % elsewhere. Measured (with the other default rules, seed 1, 1 epoch):
-/// arm7 21-D 0.149 at cap 0.3, 0.180 at 0.5, 2.05 uncapped; cross10d seeds 1-3 0.0050
-/// 0.0085 0.0069 at 0.3, 0.0060 0.010 0.012 at 0.15.
+/// field, seed 2: 9 counted of 17 at its first metric update, 73 of 81 a hundred updates
+/// later) and at most 30 % elsewhere. Measured with the other default rules: arm7 21-D
+/// (seed 1, 1 epoch) nMSE 0.149 at cap 0.3, 0.180 at 0.5, 0.161 at 0.15; cross10d with the
+/// reference's settings (seeds 1-3) 0.0050 0.0085 0.0069 at 0.3, 0.0060 0.010 0.012 at 0.15,
+/// and at 0.15 cross20d seed 2 keeps one global field (nMSE 1.0).
 const MAX_UNCOUNTED_WEIGHT: f64 = 0.3;
 
 /// Effective samples a projection must have seen, at forgetting factor `lambda`, before its
@@ -114,8 +115,8 @@ impl Field {
     /// (`Field::w_sum`) — the reference library's combination. By default `W` is the weight
     /// the statistics counted (`stat_w`) plus at most [`MAX_UNCOUNTED_WEIGHT`]` · stat_w` of
     /// the rest of `W^(n+1)`: the same pressure while it is small, bounded where it would
-    /// not fade (arm7). `J =
-    /// E/W` then counts the first samples of a field with zero error, a transient that leans
+    /// not fade (arm7). Either way `J = E/W` counts (some of) the first samples of a field
+    /// with zero error, a transient that leans
     /// `∂J/∂w = (e_cv² − …)/W − E/W²` towards narrowing while the field is young and fades as
     /// forgetting discounts those samples. That transient is what moves a field created much
     /// wider than the data off the plateau where its leave-one-out cost hardly depends on its
@@ -136,6 +137,9 @@ impl Field {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
+        // From 0.1/(1 − λ) samples in both rule sets (from `n_in`, the default rules reach
+        // 0.48 instead of 0.34 on arm7 21-D in temporal order, 5 epochs, seed 1, with
+        // 930-2,960 fields per torque).
         let start = loo_start(lam, n);
         let field_w = self.w_sum;
         let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
@@ -232,9 +236,9 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        // Table 3's W^(n+1) in the penalty's weight `w/W` (both rule sets: with the
-        // statistics' `stat_w` the default rules lose cross2d, stream 100,000 seed 2, 0.0133
-        // → 0.0168, 500 × 20 seed 4 0.0291 → 0.0345).
+        // Table 3's W^(n+1) in the penalty's weight `w/W`, as the reference (both rule sets:
+        // with the statistics' `stat_w` here the default rules reach 0.53 instead of 0.34 on
+        // arm7 21-D in temporal order, 5 epochs, seed 1).
         let pen_scale = w / self.w_sum * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
         let rule = StepRule {
@@ -380,8 +384,8 @@ impl StepRule {
     /// default, unbounded with `reference_steps`. The reference takes every narrowing step,
     /// which lets a field created wider than the data narrow at once, but a field whose
     /// noisy gradient asks for narrowing then shrinks by any factor in one step: on arm7
-    /// (21-D, 1 epoch, seed 1, the other default rules) 500-1,230 fields per torque and
-    /// nMSE 0.149 with this bound, 2.05 and 2,450-2,630 fields without it. An entry may
+    /// (21-D, 1 epoch, seed 1, the other default rules) 470-1,230 fields per torque and
+    /// nMSE 0.149 with this bound at 30 %, 0.595 and 1,180-2,450 fields at 100 %. An entry may
     /// always grow by `0.1·max|M|`, so that an off-diagonal entry at 0 and a small diagonal
     /// entry can still move. Our addition.
     #[inline]
