@@ -217,10 +217,12 @@ impl Metric {
             }
             return;
         }
+        // Row slices (no per-entry bounds checks), summed in ascending `l` like `quad_limited`.
         for k in 0..n {
+            let row = &self.m[k * n + k..k * n + n];
             let mut s = 0.0;
-            for l in k..n {
-                s += self.m[k * n + l] * dx[l];
+            for (a, x) in row.iter().zip(&dx[k..n]) {
+                s += a * x;
             }
             out[k] = s;
         }

@@ -8,6 +8,8 @@ use super::params::LwprParams;
 use crate::kernel::Kernel;
 use serde::{Deserialize, Serialize};
 
+mod lanes;
+
 /// Scratch buffers of the metric update, sized once per model.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub(crate) struct MetricScratch {
@@ -15,6 +17,8 @@ pub(crate) struct MetricScratch {
     dq: Vec<f64>,
     pen: Vec<f64>,
     a: Vec<f64>,
+    /// The diagonal of `D`, contiguous.
+    d_ll: Vec<f64>,
 }
 
 impl MetricScratch {
@@ -24,6 +28,7 @@ impl MetricScratch {
             dq: vec![0.0; storage],
             pen: vec![0.0; storage],
             a: vec![0.0; n],
+            d_ll: vec![0.0; n],
         }
     }
 }
@@ -255,14 +260,14 @@ impl Field {
                 pen_scale,
             };
             if rule.meta {
-                full_steps::<true>(self, dx, &terms, &rule, buf);
+                lanes::full_steps_meta(self, dx, &terms, &rule, buf);
             } else {
                 full_steps::<false>(self, dx, &terms, &rule, buf);
-            }
-            let m = self.metric.m_mut();
-            for k in 0..n {
-                for l in k..n {
-                    m[k * n + l] -= buf.dq[k * n + l];
+                let m = self.metric.m_mut();
+                for k in 0..n {
+                    for l in k..n {
+                        m[k * n + l] -= buf.dq[k * n + l];
+                    }
                 }
             }
         }
