@@ -336,9 +336,28 @@ impl Metric {
         if self.diag { (idx, idx) } else { (idx / self.n, idx % self.n) }
     }
 
-    /// Largest `|M_kl|`.
+    /// Largest `|M_kl|` (NaN entries are skipped; 0 if there is no other).
+    ///
+    /// ```
+    /// use lwl::Metric;
+    /// let m = Metric::full(&[4.0, 0.0, 0.0, 9.0], 2).unwrap();
+    /// assert_eq!(m.max_abs_m(), 3.0);
+    /// ```
     pub fn max_abs_m(&self) -> f64 {
-        self.m.iter().fold(0.0, |a, b| a.max(b.abs()))
+        // A maximum is exact, so any grouping gives the sequential fold's value: four
+        // running maxima, which the compiler vectorises (the fold is one long dependency
+        // chain, n² steps per full-metric update). `v > a` skips a NaN `v` as `max` does
+        // (`a` is never NaN) and compiles to one `maxpd`.
+        let chunks = self.m.chunks_exact(4);
+        let rest = chunks.remainder();
+        let mut acc = [0.0f64; 4];
+        for c in chunks {
+            for i in 0..4 {
+                let v = c[i].abs();
+                acc[i] = if v > acc[i] { v } else { acc[i] };
+            }
+        }
+        rest.iter().fold(acc[0].max(acc[1]).max(acc[2].max(acc[3])), |a, b| a.max(b.abs()))
     }
 }
 
@@ -382,6 +401,23 @@ mod tests {
         }
         metric.refresh_d();
         metric
+    }
+
+    #[test]
+    fn max_abs_m_is_the_sequential_fold() {
+        for (n, seed) in [(1, 1), (2, 2), (3, 3), (5, 4), (7, 5), (20, 6)] {
+            let mut m = random_full(n, seed);
+            let fold = |m: &Metric| m.m().iter().fold(0.0, |a: f64, b| a.max(b.abs()));
+            assert_eq!(m.max_abs_m().to_bits(), fold(&m).to_bits(), "n = {n}");
+            // NaN entries are skipped by the fold, whatever their position.
+            for k in 0..n.min(3) {
+                m.m_mut()[k * n + n - 1] = f64::NAN;
+                assert_eq!(m.max_abs_m().to_bits(), fold(&m).to_bits(), "n = {n}, NaN {k}");
+            }
+        }
+        let mut all_nan = Metric::scaled_identity(2, 1.0, false).unwrap();
+        all_nan.m_mut().fill(f64::NAN);
+        assert_eq!(all_nan.max_abs_m(), 0.0);
     }
 
     #[test]

@@ -1,120 +1,37 @@
-//! The IDBD steps of a full metric's learned entries, [`LANES`] entries at a time.
+//! The IDBD steps of a full metric's learned entries, four at a time with AVX.
 //!
 //! [`full_steps`](super::full_steps) calls [`StepRule::step`] once per entry `k ≤ l`
 //! (`n(n+1)/2` of them per active field): the inner loop of a full-metric update. Here each
 //! entry's gradient, curvature, candidate learning rate (cubic Taylor factor), clamps, step,
-//! refusal test and trace are computed for a fixed-width chunk of entries with selects in
-//! place of branches, so the compiler vectorises the chunk. Entries outside the common case
-//! — `|Δ| ≥ 0.05` (where `StepRule::step` takes the exponential) and non-finite gradients,
-//! which make `Δ` non-finite — are flagged and redone by `StepRule::step` from their
-//! untouched state, so that function stays the one definition of the rule.
+//! refusal test and trace are computed for four consecutive entries of a row of `M` in
+//! AVX registers, with masks and blends in place of branches ([`avx::step_rows`]). Entries
+//! outside the common case — `|Δ| ≥ 0.05` (where `StepRule::step` takes the exponential) and
+//! non-finite gradients, which make `Δ` non-finite — are flagged, left untouched, and redone
+//! by `StepRule::step`, so that function stays the one definition of the rule. Without AVX,
+//! or below 4 inputs, `full_steps::<true>` itself runs.
 //!
 //! The result is bit for bit that of `full_steps::<true>`: the same IEEE operations in the
-//! same order per entry (Rust never fuses a multiply and an add on its own), whatever the
-//! vector width `multiversion` picks (`tests::lanes_match_the_scalar_rule_bit_for_bit`).
-//! A change to `StepRule::step` must be mirrored in [`lane_steps`]; that test catches a
-//! divergence.
+//! same order per entry, with the same NaN behaviour of every comparison, clamp and `max`
+//! (`tests::lanes_match_the_scalar_rule_bit_for_bit`, on random fields with refusals, large
+//! `Δ`, zero entries and non-finite gradients). A change to `StepRule::step` must be
+//! mirrored in [`avx::step_rows`]; that test catches a divergence.
+//!
+//! Hand-written intrinsics rather than code left to the auto-vectoriser: rows of `M` are
+//! short (`n − k` entries), so a vectorised loop runs mostly in its scalar remainder, and
+//! a chunk of fixed-size arrays was compiled with most of its values spilled to the stack
+//! (about 57 instructions per entry against about 16 here).
 
 use super::{Field, GradientTerms, LOG_ALPHA_MAX, LOG_ALPHA_MIN, MetricScratch, StepRule};
-use multiversion::multiversion;
-
-/// Entries per chunk: one AVX2 register of `f64`.
-const LANES: usize = 4;
 
 /// `|Δ|` below which `StepRule::step` uses the cubic Taylor series of `exp(Δ)`.
 const TAYLOR_LIMIT: f64 = 0.05;
 
-/// The per-entry inputs of `W` consecutive entries of row `k` (entries `l = k + j`).
-#[derive(Clone, Copy)]
-struct Chunk<const W: usize> {
-    /// `dx_l`.
-    dx: [f64; W],
-    /// `M_kl`.
-    m: [f64; W],
-    /// `(M D)_kl`, zero without penalty.
-    pen: [f64; W],
-    /// `D_ll`.
-    d_ll: [f64; W],
-    /// Step limit (`StepRule::diagonal_limit` on the diagonal unless one-sided).
-    limit: [f64; W],
-    alpha: [f64; W],
-    h: [f64; W],
-}
+/// Entries per chunk: one AVX register of `f64`.
+const LANES: usize = 4;
 
-/// What [`lane_steps`] computed for a chunk.
-struct Steps<const W: usize> {
-    g: [f64; W],
-    g2: [f64; W],
-    /// `M_kl` after the step.
-    m: [f64; W],
-    alpha: [f64; W],
-    h: [f64; W],
-    /// Redo with `StepRule::step` (the other results of this lane are not used).
-    slow: [bool; W],
-}
-
-/// The constants of one row `k`: `(M dx)_k` and `‖m_k‖²` (row `k` of `M`).
-#[derive(Clone, Copy)]
-struct Row {
-    mdx_k: f64,
-    row_sq: f64,
-}
-
-/// `StepRule::step` with IDBD for every lane of a chunk, the exponential branch replaced
-/// by a flag.
-#[inline(always)]
-fn lane_steps<const W: usize>(
-    t: &GradientTerms,
-    rule: &StepRule,
-    row: Row,
-    c: &Chunk<W>,
-) -> Steps<W> {
-    let (alpha_min, alpha_max) = (LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
-    let mut s = Steps {
-        g: [0.0; W],
-        g2: [0.0; W],
-        m: [0.0; W],
-        alpha: [0.0; W],
-        h: [0.0; W],
-        slow: [false; W],
-    };
-    for i in 0..W {
-        // The gradient and curvature of `full_steps::<true>`, term for term.
-        let (dxl, mkl) = (c.dx[i], c.m[i]);
-        let dq = 2.0 * dxl * row.mdx_k;
-        let dw = t.dw_dq * dq;
-        let g = t.transient * (t.dj_dw * dw + t.pen_scale * 4.0 * c.pen[i]);
-        let d2w = t.d2w_dq2 * dq * dq + t.dw_dq * 2.0 * dxl * dxl;
-        let pen2 = 4.0 * (c.d_ll[i] + row.row_sq + mkl * mkl);
-        let g2 = t.transient * (t.dj_dw * d2w + t.d2j_dw2 * dw * dw + t.pen_scale * pen2);
-        // `StepRule::step` with `h`: the Taylor factor always, `exp` left to the slow path.
-        let delta = -rule.meta_rate * g * c.h[i];
-        let factor = 1.0 + delta * (1.0 + delta * (0.5 + delta / 6.0));
-        let alpha = (c.alpha[i] * factor).clamp(alpha_min, alpha_max);
-        let step = alpha * g;
-        let shrink = if !rule.one_sided {
-            step.abs()
-        } else if mkl == 0.0 {
-            -step.abs()
-        } else {
-            step * mkl.signum()
-        };
-        let refused = shrink > c.limit[i];
-        let decay = if g2.is_finite() { (1.0 - alpha * g2).max(0.0) } else { 0.0 };
-        s.g[i] = g;
-        s.g2[i] = g2;
-        s.alpha[i] = if refused { alpha * 0.5 } else { alpha };
-        s.h[i] = if refused { c.h[i] } else { c.h[i] * decay - step };
-        s.m[i] = mkl - if refused { 0.0 } else { step };
-        // Also true for a non-finite `g` (then `Δ` is ±∞ or NaN).
-        s.slow[i] = !(delta.abs() < TAYLOR_LIMIT);
-    }
-    s
-}
-
-/// `full_steps::<true>` computed chunk by chunk, each step applied to `M` at once (the
-/// gradients need `M` before this step only through `buf.pen`, `buf.mdx`, `D` and the row's
-/// `‖m_k‖²`, all computed before its entries change). The caller refreshes `D`.
+/// `full_steps::<true>`, each step applied to `M` at once (the gradients need `M` before
+/// this step only through `buf.pen`, `buf.mdx`, `D` and the row's `‖m_k‖²`, all computed
+/// before its entries change). The caller refreshes `D`.
 pub(super) fn full_steps_meta(
     f: &mut Field,
     dx: &[f64],
@@ -123,15 +40,31 @@ pub(super) fn full_steps_meta(
     buf: &mut MetricScratch,
 ) {
     let n = f.c.len();
-    let (m, d) = f.metric.m_and_d_mut();
-    for l in 0..n {
-        buf.d_ll[l] = d[l * n + l];
+    #[cfg(target_arch = "x86_64")]
+    if n >= LANES && std::arch::is_x86_feature_detected!("avx") {
+        let (m, d) = f.metric.m_and_d_mut();
+        for l in 0..n {
+            buf.d_ll[l] = d[l * n + l];
+        }
+        let rows = Rows { n, dx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
+        // SAFETY: AVX is available (checked just above).
+        #[allow(unsafe_code)]
+        unsafe {
+            avx::step_rows(&rows, t, rule, m, &mut f.alpha, &mut f.meta_h)
+        };
+        return;
     }
-    let rows = Rows { n, dx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
-    step_rows(&rows, t, rule, m, &mut f.alpha, &mut f.meta_h);
+    super::full_steps::<true>(f, dx, t, rule, buf);
+    let m = f.metric.m_mut();
+    for k in 0..n {
+        for l in k..n {
+            m[k * n + l] -= buf.dq[k * n + l];
+        }
+    }
 }
 
-/// The read-only inputs of [`step_rows`].
+/// The read-only inputs of the row loop, row-major `n × n` or length `n` (`dx`, `mdx`,
+/// `d_ll`).
 struct Rows<'a> {
     n: usize,
     dx: &'a [f64],
@@ -140,89 +73,185 @@ struct Rows<'a> {
     d_ll: &'a [f64],
 }
 
-/// The row slices of one row `k` of every per-entry array, from its diagonal entry on.
-struct RowSlices<'a> {
-    dx: &'a [f64],
-    pen: &'a [f64],
-    d_ll: &'a [f64],
-    m: &'a mut [f64],
-    alpha: &'a mut [f64],
-    h: &'a mut [f64],
-}
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx {
+    use super::{LANES, LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT};
+    use crate::lwpr::metric::{GradientTerms, StepRule};
+    use std::arch::x86_64::*;
 
-#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
-fn step_rows<'a>(
-    r: &Rows<'a>,
-    t: &GradientTerms,
-    rule: &StepRule,
-    m: &mut [f64],
-    alpha: &mut [f64],
-    meta_h: &mut [f64],
-) {
-    let n = r.n;
-    for k in 0..n {
-        let (start, end) = (k * n + k, (k + 1) * n);
-        let mut s = RowSlices {
-            dx: &r.dx[k..n],
-            pen: &r.pen[start..end],
-            d_ll: &r.d_ll[k..n],
-            m: &mut m[start..end],
-            alpha: &mut alpha[start..end],
-            h: &mut meta_h[start..end],
+    /// Loads `p[i..i + 4]`.
+    macro_rules! load {
+        ($p:expr, $i:expr) => {
+            // SAFETY: every caller's `i + 4` is within the slice behind `p` (lengths
+            // asserted on entry to `step_rows`); unaligned loads are allowed.
+            unsafe { _mm256_loadu_pd($p.add($i)) }
         };
-        let row = Row { mdx_k: r.mdx[k], row_sq: s.m.iter().map(|v| v * v).sum() };
-        let len = n - k;
-        let mut j = 0;
-        while j + LANES <= len {
-            chunk_at::<LANES>(&mut s, j, t, rule, row);
-            j += LANES;
-        }
-        // The rest one entry at a time: a variable-length chunk would cost a `memcpy` call
-        // per array.
-        while j < len {
-            chunk_at::<1>(&mut s, j, t, rule, row);
-            j += 1;
-        }
     }
-}
 
-/// Entries `j..j + W` of a row.
-#[inline(always)]
-fn chunk_at<const W: usize>(
-    s: &mut RowSlices<'_>,
-    j: usize,
-    t: &GradientTerms,
-    rule: &StepRule,
-    row: Row,
-) {
-    let window = j..j + W;
-    let arr = |v: &[f64]| -> [f64; W] { v[window.clone()].try_into().expect("W entries") };
-    let mut c = Chunk {
-        dx: arr(s.dx),
-        m: arr(s.m),
-        pen: arr(s.pen),
-        d_ll: arr(s.d_ll),
-        limit: [rule.max_step; W],
-        alpha: arr(s.alpha),
-        h: arr(s.h),
-    };
-    if j == 0 && !rule.one_sided {
-        c.limit[0] = rule.diagonal_limit(c.m[0]);
+    /// Stores 4 values to `p[i..i + 4]`.
+    macro_rules! store {
+        ($p:expr, $i:expr, $v:expr) => {
+            // SAFETY: as for `load!`, and `p` comes from a `&mut` slice.
+            unsafe { _mm256_storeu_pd($p.add($i), $v) }
+        };
     }
-    let out = lane_steps(t, rule, row, &c);
-    s.m[window.clone()].copy_from_slice(&out.m);
-    s.alpha[window.clone()].copy_from_slice(&out.alpha);
-    s.h[window.clone()].copy_from_slice(&out.h);
-    if out.slow.iter().any(|&v| v) {
-        for i in 0..W {
-            if out.slow[i] {
-                // From the entry's state before this step.
-                let (e, h) = (j + i, &mut s.h[j + i]);
-                *h = c.h[i];
-                s.alpha[e] = c.alpha[i];
-                let step =
-                    rule.step(out.g[i], out.g2[i], c.limit[i], c.m[i], &mut s.alpha[e], Some(h));
-                s.m[e] = c.m[i] - step;
+
+    /// `ONE_LANE[i]`: the sign bit set in lane `i` only (a `blendv` / `movemask` mask).
+    const ONE_LANE: [[f64; LANES]; LANES] = [
+        [-0.0, 0.0, 0.0, 0.0],
+        [0.0, -0.0, 0.0, 0.0],
+        [0.0, 0.0, -0.0, 0.0],
+        [0.0, 0.0, 0.0, -0.0],
+    ];
+
+    /// `FIRST_LANES[s]`: the sign bit set in lanes `0..s`.
+    const FIRST_LANES: [[f64; LANES]; LANES] = [
+        [0.0, 0.0, 0.0, 0.0],
+        [-0.0, 0.0, 0.0, 0.0],
+        [-0.0, -0.0, 0.0, 0.0],
+        [-0.0, -0.0, -0.0, 0.0],
+    ];
+
+    /// `full_steps::<true>` with each step applied to `M`, for `n ≥ 4`: every row in
+    /// chunks of 4 entries, the last chunk of a row being its last 4 columns with the lanes
+    /// already done (or below the diagonal) masked.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn step_rows(
+        r: &Rows<'_>,
+        t: &GradientTerms,
+        rule: &StepRule,
+        m: &mut [f64],
+        alpha: &mut [f64],
+        meta_h: &mut [f64],
+    ) {
+        let n = r.n;
+        assert!(n >= LANES);
+        assert!(r.dx.len() >= n && r.d_ll.len() >= n && r.mdx.len() >= n);
+        assert!(r.pen.len() >= n * n && m.len() >= n * n);
+        assert!(alpha.len() >= n * n && meta_h.len() >= n * n);
+        // Every chunk below reads and writes `[k·n + l, k·n + l + 4)` and `[l, l + 4)` with
+        // `k < n` and `l + 4 ≤ n`: within the lengths just asserted.
+        let (dx_p, d_ll_p, pen_p) = (r.dx.as_ptr(), r.d_ll.as_ptr(), r.pen.as_ptr());
+        let splat = _mm256_set1_pd;
+        // Scalar sub-expressions of the gradient, computed as `full_steps` groups them.
+        let ps4 = splat(t.pen_scale * 4.0);
+        let dw2 = splat(t.dw_dq * 2.0);
+        let (transient, dj_dw, d2j_dw2) = (splat(t.transient), splat(t.dj_dw), splat(t.d2j_dw2));
+        let (dw_dq, d2w_dq2, pen_scale) = (splat(t.dw_dq), splat(t.d2w_dq2), splat(t.pen_scale));
+        let neg_rate = splat(-rule.meta_rate);
+        let (alpha_min, alpha_max) = (splat(LOG_ALPHA_MIN.exp()), splat(LOG_ALPHA_MAX.exp()));
+        let (zero, one, two, four) = (splat(0.0), splat(1.0), splat(2.0), splat(4.0));
+        let (half, six, taylor) = (splat(0.5), splat(6.0), splat(TAYLOR_LIMIT));
+        let sign = splat(-0.0);
+        let inf = splat(f64::INFINITY);
+        let max_step = splat(rule.max_step);
+        for k in 0..n {
+            let row0 = k * n;
+            let row_sq: f64 = m[row0 + k..row0 + n].iter().map(|v| v * v).sum();
+            let (mdx_k, row_sq) = (splat(r.mdx[k]), splat(row_sq));
+            // With `one_sided` no relative cap on the diagonal (see `full_steps`).
+            let diag_limit =
+                if rule.one_sided { rule.max_step } else { rule.diagonal_limit(m[row0 + k]) };
+            let mut l0 = k;
+            loop {
+                // Lanes `0..skip` of this chunk are left as they are.
+                let (l, skip) = if l0 + LANES <= n { (l0, 0) } else { (n - LANES, l0 + LANES - n) };
+                let at = row0 + l;
+                // The diagonal entry, in the row's first chunk, has its own limit.
+                let limit = if l0 == k {
+                    let lane = ONE_LANE[k - l].as_ptr();
+                    _mm256_blendv_pd(max_step, splat(diag_limit), load!(lane, 0))
+                } else {
+                    max_step
+                };
+                let (m_p, alpha_p, h_p) = (m.as_mut_ptr(), alpha.as_mut_ptr(), meta_h.as_mut_ptr());
+                let (dxl, mkl, pen) = (load!(dx_p, l), load!(m_p, at), load!(pen_p, at));
+                let (d_ll, a0, h0) = (load!(d_ll_p, l), load!(alpha_p, at), load!(h_p, at));
+                // The gradient and curvature of `full_steps::<true>`, term for term.
+                let dq = _mm256_mul_pd(_mm256_mul_pd(two, dxl), mdx_k);
+                let dw = _mm256_mul_pd(dw_dq, dq);
+                let g = _mm256_mul_pd(
+                    transient,
+                    _mm256_add_pd(_mm256_mul_pd(dj_dw, dw), _mm256_mul_pd(ps4, pen)),
+                );
+                let d2w = _mm256_add_pd(
+                    _mm256_mul_pd(_mm256_mul_pd(d2w_dq2, dq), dq),
+                    _mm256_mul_pd(_mm256_mul_pd(dw2, dxl), dxl),
+                );
+                let pen2 = _mm256_mul_pd(
+                    four,
+                    _mm256_add_pd(_mm256_add_pd(d_ll, row_sq), _mm256_mul_pd(mkl, mkl)),
+                );
+                let g2 = _mm256_mul_pd(
+                    transient,
+                    _mm256_add_pd(
+                        _mm256_add_pd(
+                            _mm256_mul_pd(dj_dw, d2w),
+                            _mm256_mul_pd(_mm256_mul_pd(d2j_dw2, dw), dw),
+                        ),
+                        _mm256_mul_pd(pen_scale, pen2),
+                    ),
+                );
+                // `StepRule::step` with `h`: ln α ← ln α − θ g h by the Taylor factor.
+                let delta = _mm256_mul_pd(_mm256_mul_pd(neg_rate, g), h0);
+                let poly = _mm256_add_pd(half, _mm256_div_pd(delta, six));
+                let poly = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
+                let factor = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
+                // `f64::clamp`: `if x < min { min }`, then `if x > max { max }` (NaN stays).
+                let a = _mm256_mul_pd(a0, factor);
+                let a = _mm256_blendv_pd(a, alpha_min, _mm256_cmp_pd::<_CMP_LT_OQ>(a, alpha_min));
+                let a = _mm256_blendv_pd(a, alpha_max, _mm256_cmp_pd::<_CMP_GT_OQ>(a, alpha_max));
+                let step = _mm256_mul_pd(a, g);
+                let abs_step = _mm256_andnot_pd(sign, step);
+                let refused = if rule.one_sided {
+                    // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN
+                    // `m` (never refused).
+                    let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
+                    let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
+                    let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
+                    _mm256_and_pd(
+                        _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
+                        _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl),
+                    )
+                } else {
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(abs_step, limit)
+                };
+                // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
+                let x = _mm256_sub_pd(one, _mm256_mul_pd(a, g2));
+                let x = _mm256_and_pd(x, _mm256_cmp_pd::<_CMP_GT_OQ>(x, zero));
+                let finite = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, g2), inf);
+                let decay = _mm256_and_pd(x, finite);
+                let new_alpha = _mm256_blendv_pd(a, _mm256_mul_pd(a, half), refused);
+                let new_h =
+                    _mm256_blendv_pd(_mm256_sub_pd(_mm256_mul_pd(h0, decay), step), h0, refused);
+                let new_m = _mm256_sub_pd(mkl, _mm256_andnot_pd(refused, step));
+                // Slow: !(|Δ| < 0.05), true for NaN; kept, like the skipped lanes.
+                let slow = _mm256_cmp_pd::<_CMP_NLT_UQ>(_mm256_andnot_pd(sign, delta), taylor);
+                let skipped = load!(FIRST_LANES[skip].as_ptr(), 0);
+                let keep = _mm256_or_pd(slow, skipped);
+                store!(m_p, at, _mm256_blendv_pd(new_m, mkl, keep));
+                store!(alpha_p, at, _mm256_blendv_pd(new_alpha, a0, keep));
+                store!(h_p, at, _mm256_blendv_pd(new_h, h0, keep));
+                let redo = _mm256_movemask_pd(_mm256_andnot_pd(skipped, slow));
+                if redo != 0 {
+                    let (mut gs, mut g2s) = ([0.0; LANES], [0.0; LANES]);
+                    store!(gs.as_mut_ptr(), 0, g);
+                    store!(g2s.as_mut_ptr(), 0, g2);
+                    for i in (0..LANES).filter(|i| redo & (1 << i) != 0) {
+                        let (e, lim) =
+                            (at + i, if l + i == k { diag_limit } else { rule.max_step });
+                        let h = Some(&mut meta_h[e]);
+                        m[e] -= rule.step(gs[i], g2s[i], lim, m[e], &mut alpha[e], h);
+                    }
+                }
+                if l0 + LANES >= n {
+                    break;
+                }
+                l0 += LANES;
             }
         }
     }
