@@ -171,12 +171,21 @@ impl Metric {
         }
         let n = self.n;
         let mut q = 0.0;
-        for k in 0..n {
-            let row = &self.m[k * n + k..k * n + n];
-            let mut s = 0.0;
-            for (a, x) in row.iter().zip(&dx[k..]) {
-                s += a * x;
+        let mut k = 0;
+        // Four rows at a time (four independent sums in flight), each summed exactly as
+        // `row_dot` does; testing the limit after every fourth row returns another value
+        // above it, which is all the contract promises.
+        while k + 4 <= n {
+            for s in row_dots4(&self.m, dx, n, k) {
+                q += s * s;
             }
+            if q > limit {
+                return q;
+            }
+            k += 4;
+        }
+        for k in k..n {
+            let s = row_dot(&self.m, dx, n, k);
             q += s * s;
             if q > limit {
                 return q;
@@ -217,14 +226,13 @@ impl Metric {
             }
             return;
         }
-        // Row slices (no per-entry bounds checks), summed in ascending `l` like `quad_limited`.
-        for k in 0..n {
-            let row = &self.m[k * n + k..k * n + n];
-            let mut s = 0.0;
-            for (a, x) in row.iter().zip(&dx[k..n]) {
-                s += a * x;
-            }
-            out[k] = s;
+        let mut k = 0;
+        while k + 4 <= n {
+            out[k..k + 4].copy_from_slice(&row_dots4(&self.m, dx, n, k));
+            k += 4;
+        }
+        for k in k..n {
+            out[k] = row_dot(&self.m, dx, n, k);
         }
     }
 
@@ -361,6 +369,40 @@ impl Metric {
     }
 }
 
+/// `(M dx)_k = Σ_(l ≥ k) M_kl dx_l` of an upper-triangular row-major `M`, summed in
+/// ascending `l` (the one definition of this sum: the distance to a field and the metric
+/// gradient must agree on it bit for bit).
+#[inline]
+fn row_dot(m: &[f64], dx: &[f64], n: usize, k: usize) -> f64 {
+    let mut s = 0.0;
+    for (a, x) in m[k * n + k..k * n + n].iter().zip(&dx[k..n]) {
+        s += a * x;
+    }
+    s
+}
+
+/// `[row_dot(k + r)]` for `r` in `0..4`, the four sums interleaved (four independent
+/// dependency chains instead of one): the same terms added in the same order per row.
+#[inline]
+fn row_dots4(m: &[f64], dx: &[f64], n: usize, k: usize) -> [f64; 4] {
+    let len = n - k;
+    let rows: [&[f64]; 4] = std::array::from_fn(|r| &m[(k + r) * n + k..][..len]);
+    let x = &dx[k..][..len];
+    let mut s = [0.0; 4];
+    // Row `k + r` starts at its diagonal, column `k + r` (entry `r` of these slices).
+    for j in 0..3 {
+        for r in 0..=j {
+            s[r] += rows[r][j] * x[j];
+        }
+    }
+    for j in 3..len {
+        for r in 0..4 {
+            s[r] += rows[r][j] * x[j];
+        }
+    }
+    s
+}
+
 /// Upper-triangular `M` with `MᵀM = D`, or `None` when `D` is not positive definite.
 fn cholesky_upper(d: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut m = vec![0.0; n * n];
@@ -426,6 +468,28 @@ mod tests {
         let b = Metric::full(a.d(), 4).unwrap();
         for (x, y) in a.m().iter().zip(b.m()) {
             assert!((x.abs() - y.abs()).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn row_products_are_the_textbook_sums_bit_for_bit() {
+        for n in 1..=21 {
+            let m = random_full(n, 100 + n as u64);
+            let dx: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 / 3.0 - 2.0).collect();
+            let (mut want_mdx, mut want_q) = (vec![0.0; n], 0.0);
+            for k in 0..n {
+                let mut s = 0.0;
+                for l in k..n {
+                    s += m.m()[k * n + l] * dx[l];
+                }
+                want_mdx[k] = s;
+                want_q += s * s;
+            }
+            let mut mdx = vec![0.0; n];
+            m.m_times(&dx, &mut mdx);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&mdx), bits(&want_mdx), "n = {n}");
+            assert_eq!(m.quad(&dx).to_bits(), want_q.to_bits(), "n = {n}");
         }
     }
 

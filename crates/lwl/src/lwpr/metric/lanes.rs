@@ -114,8 +114,7 @@ mod avx {
     ];
 
     /// `full_steps::<true>` with each step applied to `M`, for `n ≥ 4`: every row in
-    /// chunks of 4 entries, the last chunk of a row being its last 4 columns with the lanes
-    /// already done (or below the diagonal) masked.
+    /// chunks of 4 entries, lanes outside the row's entries (or already done) masked.
     ///
     /// # Safety
     /// The CPU must support AVX.
@@ -156,13 +155,28 @@ mod avx {
             // With `one_sided` no relative cap on the diagonal (see `full_steps`).
             let diag_limit =
                 if rule.one_sided { rule.max_step } else { rule.diagonal_limit(m[row0 + k]) };
-            let mut l0 = k;
+            // Chunks end at column `n` when the row's first one, reaching left of the
+            // diagonal into entries no chunk of this row touches, starts at a column ≥ 0
+            // (always for `n` a multiple of 4): no two chunks overlap, so no load waits for
+            // the store of a partly overlapping chunk. Else chunks start at the diagonal
+            // and the last one is the row's last 4 columns.
+            let chunks = (n - k).div_ceil(LANES);
+            let aligned = LANES * chunks <= n;
+            let mut l0 = if aligned { n - LANES * chunks } else { k };
+            let mut first = true;
             loop {
-                // Lanes `0..skip` of this chunk are left as they are.
-                let (l, skip) = if l0 + LANES <= n { (l0, 0) } else { (n - LANES, l0 + LANES - n) };
+                // Lanes `0..skip` of this chunk are left as they are (below the diagonal or
+                // done by the previous chunk).
+                let (l, skip) = if aligned {
+                    (l0, if first { k - l0 } else { 0 })
+                } else if l0 + LANES <= n {
+                    (l0, 0)
+                } else {
+                    (n - LANES, l0 + LANES - n)
+                };
                 let at = row0 + l;
                 // The diagonal entry, in the row's first chunk, has its own limit.
-                let limit = if l0 == k {
+                let limit = if first {
                     let lane = ONE_LANE[k - l].as_ptr();
                     _mm256_blendv_pd(max_step, splat(diag_limit), load!(lane, 0))
                 } else {
@@ -248,10 +262,10 @@ mod avx {
                         m[e] -= rule.step(gs[i], g2s[i], lim, m[e], &mut alpha[e], h);
                     }
                 }
-                if l0 + LANES >= n {
+                if l + LANES >= n {
                     break;
                 }
-                l0 += LANES;
+                (l0, first) = (l0 + LANES, false);
             }
         }
     }
