@@ -1,33 +1,61 @@
-//! The IDBD steps of a full metric's learned entries, four at a time with AVX.
+//! The IDBD steps of a full metric's learned entries, 8 or 4 at a time (AVX-512, AVX).
 //!
 //! [`full_steps`](super::full_steps) calls [`StepRule::step`] once per entry `k ≤ l`
 //! (`n(n+1)/2` of them per active field): the inner loop of a full-metric update. Here each
 //! entry's gradient, curvature, candidate learning rate (cubic Taylor factor), clamps, step,
-//! refusal test and trace are computed for four consecutive entries of a row of `M` in
-//! AVX registers, with masks and blends in place of branches ([`avx::step_rows`]). Entries
-//! outside the common case — `|Δ| ≥ 0.05` (where `StepRule::step` takes the exponential) and
-//! non-finite gradients, which make `Δ` non-finite — are flagged, left untouched, and redone
-//! by `StepRule::step`, so that function stays the one definition of the rule. Without AVX,
+//! refusal test and trace are computed for consecutive entries of a row of `M` in vector
+//! registers, with masks and blends in place of branches (`avx512::step_rows`,
+//! `avx::step_rows`). Entries outside the common case — `|Δ| ≥ 0.05` (where
+//! `StepRule::step` takes the exponential) and non-finite gradients, which make `Δ`
+//! non-finite — are flagged, left untouched, and redone by `StepRule::step`
+//! ([`redo_slow`]), so that function stays the one definition of the rule. Without AVX,
 //! or below 4 inputs, `full_steps::<true>` itself runs.
 //!
 //! The result is bit for bit that of `full_steps::<true>`: the same IEEE operations in the
 //! same order per entry, with the same NaN behaviour of every comparison, clamp and `max`
-//! (`tests::lanes_match_the_scalar_rule_bit_for_bit`, on random fields with refusals, large
-//! `Δ`, zero entries and non-finite gradients). A change to `StepRule::step` must be
-//! mirrored in [`avx::step_rows`]; that test catches a divergence.
+//! (`tests::lanes_match_the_scalar_rule_bit_for_bit`, both kernels, on random fields with
+//! refusals, large `Δ`, zero entries and non-finite gradients). A change to
+//! `StepRule::step` must be mirrored in both kernels; that test catches a divergence.
 //!
 //! Hand-written intrinsics rather than code left to the auto-vectoriser: rows of `M` are
 //! short (`n − k` entries), so a vectorised loop runs mostly in its scalar remainder, and
 //! a chunk of fixed-size arrays was compiled with most of its values spilled to the stack
-//! (about 57 instructions per entry against about 16 here).
+//! (about 57 instructions per entry against about 16 with AVX).
 
 use super::{Field, GradientTerms, LOG_ALPHA_MAX, LOG_ALPHA_MIN, MetricScratch, StepRule};
+
+#[cfg(target_arch = "x86_64")]
+mod avx;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 /// `|Δ|` below which `StepRule::step` uses the cubic Taylor series of `exp(Δ)`.
 const TAYLOR_LIMIT: f64 = 0.05;
 
-/// Entries per chunk: one AVX register of `f64`.
-const LANES: usize = 4;
+/// The kernels a CPU can run, fastest first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kernel {
+    Avx512,
+    Avx,
+    Scalar,
+}
+
+impl Kernel {
+    /// The fastest kernel for `n` inputs on this CPU (detection is cached by `std`).
+    fn best(n: usize) -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if n >= avx512::LANES && std::arch::is_x86_feature_detected!("avx512f") {
+                return Kernel::Avx512;
+            }
+            if n >= avx::LANES && std::arch::is_x86_feature_detected!("avx") {
+                return Kernel::Avx;
+            }
+        }
+        let _ = n;
+        Kernel::Scalar
+    }
+}
 
 /// `full_steps::<true>`, each step applied to `M` at once (the gradients need `M` before
 /// this step only through `buf.pen`, `buf.mdx`, `D` and the row's `‖m_k‖²`, all computed
@@ -39,26 +67,46 @@ pub(super) fn full_steps_meta(
     rule: &StepRule,
     buf: &mut MetricScratch,
 ) {
+    let kernel = Kernel::best(f.c.len());
+    full_steps_with(kernel, f, dx, t, rule, buf);
+}
+
+/// [`full_steps_meta`] with the given kernel, which the CPU must support.
+fn full_steps_with(
+    kernel: Kernel,
+    f: &mut Field,
+    dx: &[f64],
+    t: &GradientTerms,
+    rule: &StepRule,
+    buf: &mut MetricScratch,
+) {
     let n = f.c.len();
+    if kernel == Kernel::Scalar {
+        super::full_steps::<true>(f, dx, t, rule, buf);
+        let m = f.metric.m_mut();
+        for k in 0..n {
+            for l in k..n {
+                m[k * n + l] -= buf.dq[k * n + l];
+            }
+        }
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
-    if n >= LANES && std::arch::is_x86_feature_detected!("avx") {
+    {
         let (m, d) = f.metric.m_and_d_mut();
         for l in 0..n {
             buf.d_ll[l] = d[l * n + l];
         }
         let rows = Rows { n, dx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
-        // SAFETY: AVX is available (checked just above).
+        let (alpha, meta_h) = (&mut f.alpha, &mut f.meta_h);
+        // SAFETY: `Kernel::best` picked the kernel after detecting the CPU feature it
+        // needs (the tests call only detected kernels too).
         #[allow(unsafe_code)]
         unsafe {
-            avx::step_rows(&rows, t, rule, m, &mut f.alpha, &mut f.meta_h)
-        };
-        return;
-    }
-    super::full_steps::<true>(f, dx, t, rule, buf);
-    let m = f.metric.m_mut();
-    for k in 0..n {
-        for l in k..n {
-            m[k * n + l] -= buf.dq[k * n + l];
+            match kernel {
+                Kernel::Avx512 => avx512::step_rows(&rows, t, rule, m, alpha, meta_h),
+                _ => avx::step_rows(&rows, t, rule, m, alpha, meta_h),
+            }
         }
     }
 }
@@ -73,201 +121,76 @@ struct Rows<'a> {
     d_ll: &'a [f64],
 }
 
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-mod avx {
-    use super::{LANES, LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT};
-    use crate::lwpr::metric::{GradientTerms, StepRule};
-    use std::arch::x86_64::*;
-
-    /// Loads `p[i..i + 4]`.
-    macro_rules! load {
-        ($p:expr, $i:expr) => {
-            // SAFETY: every caller's `i + 4` is within the slice behind `p` (lengths
-            // asserted on entry to `step_rows`); unaligned loads are allowed.
-            unsafe { _mm256_loadu_pd($p.add($i)) }
-        };
-    }
-
-    /// Stores 4 values to `p[i..i + 4]`.
-    macro_rules! store {
-        ($p:expr, $i:expr, $v:expr) => {
-            // SAFETY: as for `load!`, and `p` comes from a `&mut` slice.
-            unsafe { _mm256_storeu_pd($p.add($i), $v) }
-        };
-    }
-
-    /// `ONE_LANE[i]`: the sign bit set in lane `i` only (a `blendv` / `movemask` mask).
-    const ONE_LANE: [[f64; LANES]; LANES] = [
-        [-0.0, 0.0, 0.0, 0.0],
-        [0.0, -0.0, 0.0, 0.0],
-        [0.0, 0.0, -0.0, 0.0],
-        [0.0, 0.0, 0.0, -0.0],
-    ];
-
-    /// `FIRST_LANES[s]`: the sign bit set in lanes `0..s`.
-    const FIRST_LANES: [[f64; LANES]; LANES] = [
-        [0.0, 0.0, 0.0, 0.0],
-        [-0.0, 0.0, 0.0, 0.0],
-        [-0.0, -0.0, 0.0, 0.0],
-        [-0.0, -0.0, -0.0, 0.0],
-    ];
-
-    /// `full_steps::<true>` with each step applied to `M`, for `n ≥ 4`: every row in
-    /// chunks of 4 entries, lanes outside the row's entries (or already done) masked.
-    ///
-    /// # Safety
-    /// The CPU must support AVX.
-    #[target_feature(enable = "avx")]
-    pub(super) unsafe fn step_rows(
-        r: &Rows<'_>,
-        t: &GradientTerms,
-        rule: &StepRule,
-        m: &mut [f64],
-        alpha: &mut [f64],
-        meta_h: &mut [f64],
-    ) {
-        let n = r.n;
-        assert!(n >= LANES);
-        assert!(r.dx.len() >= n && r.d_ll.len() >= n && r.mdx.len() >= n);
-        assert!(r.pen.len() >= n * n && m.len() >= n * n);
+impl Rows<'_> {
+    /// Panics unless every array holds an `n × n` (or `n`) matrix.
+    fn check(&self, m: &[f64], alpha: &[f64], meta_h: &[f64], lanes: usize) {
+        let n = self.n;
+        assert!(n >= lanes);
+        assert!(self.dx.len() >= n && self.d_ll.len() >= n && self.mdx.len() >= n);
+        assert!(self.pen.len() >= n * n && m.len() >= n * n);
         assert!(alpha.len() >= n * n && meta_h.len() >= n * n);
-        // Every chunk below reads and writes `[k·n + l, k·n + l + 4)` and `[l, l + 4)` with
-        // `k < n` and `l + 4 ≤ n`: within the lengths just asserted.
-        let (dx_p, d_ll_p, pen_p) = (r.dx.as_ptr(), r.d_ll.as_ptr(), r.pen.as_ptr());
-        let splat = _mm256_set1_pd;
-        // Scalar sub-expressions of the gradient, computed as `full_steps` groups them.
-        let ps4 = splat(t.pen_scale * 4.0);
-        let dw2 = splat(t.dw_dq * 2.0);
-        let (transient, dj_dw, d2j_dw2) = (splat(t.transient), splat(t.dj_dw), splat(t.d2j_dw2));
-        let (dw_dq, d2w_dq2, pen_scale) = (splat(t.dw_dq), splat(t.d2w_dq2), splat(t.pen_scale));
-        let neg_rate = splat(-rule.meta_rate);
-        let (alpha_min, alpha_max) = (splat(LOG_ALPHA_MIN.exp()), splat(LOG_ALPHA_MAX.exp()));
-        let (zero, one, two, four) = (splat(0.0), splat(1.0), splat(2.0), splat(4.0));
-        let (half, six, taylor) = (splat(0.5), splat(6.0), splat(TAYLOR_LIMIT));
-        let sign = splat(-0.0);
-        let inf = splat(f64::INFINITY);
-        let max_step = splat(rule.max_step);
-        for k in 0..n {
-            let row0 = k * n;
-            let row_sq: f64 = m[row0 + k..row0 + n].iter().map(|v| v * v).sum();
-            let (mdx_k, row_sq) = (splat(r.mdx[k]), splat(row_sq));
-            // With `one_sided` no relative cap on the diagonal (see `full_steps`).
-            let diag_limit =
-                if rule.one_sided { rule.max_step } else { rule.diagonal_limit(m[row0 + k]) };
-            // Chunks end at column `n` when the row's first one, reaching left of the
-            // diagonal into entries no chunk of this row touches, starts at a column ≥ 0
-            // (always for `n` a multiple of 4): no two chunks overlap, so no load waits for
-            // the store of a partly overlapping chunk. Else chunks start at the diagonal
-            // and the last one is the row's last 4 columns.
-            let chunks = (n - k).div_ceil(LANES);
-            let aligned = LANES * chunks <= n;
-            let mut l0 = if aligned { n - LANES * chunks } else { k };
-            let mut first = true;
-            loop {
-                // Lanes `0..skip` of this chunk are left as they are (below the diagonal or
-                // done by the previous chunk).
-                let (l, skip) = if aligned {
-                    (l0, if first { k - l0 } else { 0 })
-                } else if l0 + LANES <= n {
-                    (l0, 0)
-                } else {
-                    (n - LANES, l0 + LANES - n)
-                };
-                let at = row0 + l;
-                // The diagonal entry, in the row's first chunk, has its own limit.
-                let limit = if first {
-                    let lane = ONE_LANE[k - l].as_ptr();
-                    _mm256_blendv_pd(max_step, splat(diag_limit), load!(lane, 0))
-                } else {
-                    max_step
-                };
-                let (m_p, alpha_p, h_p) = (m.as_mut_ptr(), alpha.as_mut_ptr(), meta_h.as_mut_ptr());
-                let (dxl, mkl, pen) = (load!(dx_p, l), load!(m_p, at), load!(pen_p, at));
-                let (d_ll, a0, h0) = (load!(d_ll_p, l), load!(alpha_p, at), load!(h_p, at));
-                // The gradient and curvature of `full_steps::<true>`, term for term.
-                let dq = _mm256_mul_pd(_mm256_mul_pd(two, dxl), mdx_k);
-                let dw = _mm256_mul_pd(dw_dq, dq);
-                let g = _mm256_mul_pd(
-                    transient,
-                    _mm256_add_pd(_mm256_mul_pd(dj_dw, dw), _mm256_mul_pd(ps4, pen)),
-                );
-                let d2w = _mm256_add_pd(
-                    _mm256_mul_pd(_mm256_mul_pd(d2w_dq2, dq), dq),
-                    _mm256_mul_pd(_mm256_mul_pd(dw2, dxl), dxl),
-                );
-                let pen2 = _mm256_mul_pd(
-                    four,
-                    _mm256_add_pd(_mm256_add_pd(d_ll, row_sq), _mm256_mul_pd(mkl, mkl)),
-                );
-                let g2 = _mm256_mul_pd(
-                    transient,
-                    _mm256_add_pd(
-                        _mm256_add_pd(
-                            _mm256_mul_pd(dj_dw, d2w),
-                            _mm256_mul_pd(_mm256_mul_pd(d2j_dw2, dw), dw),
-                        ),
-                        _mm256_mul_pd(pen_scale, pen2),
-                    ),
-                );
-                // `StepRule::step` with `h`: ln α ← ln α − θ g h by the Taylor factor.
-                let delta = _mm256_mul_pd(_mm256_mul_pd(neg_rate, g), h0);
-                let poly = _mm256_add_pd(half, _mm256_div_pd(delta, six));
-                let poly = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
-                let factor = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
-                // `f64::clamp`: `if x < min { min }`, then `if x > max { max }` (NaN stays).
-                let a = _mm256_mul_pd(a0, factor);
-                let a = _mm256_blendv_pd(a, alpha_min, _mm256_cmp_pd::<_CMP_LT_OQ>(a, alpha_min));
-                let a = _mm256_blendv_pd(a, alpha_max, _mm256_cmp_pd::<_CMP_GT_OQ>(a, alpha_max));
-                let step = _mm256_mul_pd(a, g);
-                let abs_step = _mm256_andnot_pd(sign, step);
-                let refused = if rule.one_sided {
-                    // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN
-                    // `m` (never refused).
-                    let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
-                    let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
-                    let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
-                    _mm256_and_pd(
-                        _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
-                        _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl),
-                    )
-                } else {
-                    _mm256_cmp_pd::<_CMP_GT_OQ>(abs_step, limit)
-                };
-                // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
-                let x = _mm256_sub_pd(one, _mm256_mul_pd(a, g2));
-                let x = _mm256_and_pd(x, _mm256_cmp_pd::<_CMP_GT_OQ>(x, zero));
-                let finite = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, g2), inf);
-                let decay = _mm256_and_pd(x, finite);
-                let new_alpha = _mm256_blendv_pd(a, _mm256_mul_pd(a, half), refused);
-                let new_h =
-                    _mm256_blendv_pd(_mm256_sub_pd(_mm256_mul_pd(h0, decay), step), h0, refused);
-                let new_m = _mm256_sub_pd(mkl, _mm256_andnot_pd(refused, step));
-                // Slow: !(|Δ| < 0.05), true for NaN; kept, like the skipped lanes.
-                let slow = _mm256_cmp_pd::<_CMP_NLT_UQ>(_mm256_andnot_pd(sign, delta), taylor);
-                let skipped = load!(FIRST_LANES[skip].as_ptr(), 0);
-                let keep = _mm256_or_pd(slow, skipped);
-                store!(m_p, at, _mm256_blendv_pd(new_m, mkl, keep));
-                store!(alpha_p, at, _mm256_blendv_pd(new_alpha, a0, keep));
-                store!(h_p, at, _mm256_blendv_pd(new_h, h0, keep));
-                let redo = _mm256_movemask_pd(_mm256_andnot_pd(skipped, slow));
-                if redo != 0 {
-                    let (mut gs, mut g2s) = ([0.0; LANES], [0.0; LANES]);
-                    store!(gs.as_mut_ptr(), 0, g);
-                    store!(g2s.as_mut_ptr(), 0, g2);
-                    for i in (0..LANES).filter(|i| redo & (1 << i) != 0) {
-                        let (e, lim) =
-                            (at + i, if l + i == k { diag_limit } else { rule.max_step });
-                        let h = Some(&mut meta_h[e]);
-                        m[e] -= rule.step(gs[i], g2s[i], lim, m[e], &mut alpha[e], h);
-                    }
-                }
-                if l + LANES >= n {
-                    break;
-                }
-                (l0, first) = (l0 + LANES, false);
-            }
+    }
+}
+
+/// `(‖m_k‖², limit of the diagonal entry)` of row `k` (before its step).
+#[inline(always)]
+fn row_terms(m: &[f64], n: usize, k: usize, rule: &StepRule) -> (f64, f64) {
+    let row_sq = m[k * n + k..k * n + n].iter().map(|v| v * v).sum();
+    // With `one_sided` no relative cap on the diagonal (see `full_steps`).
+    let diag = if rule.one_sided { rule.max_step } else { rule.diagonal_limit(m[k * n + k]) };
+    (row_sq, diag)
+}
+
+/// One chunk of `lanes` entries `(k, l..l + lanes)`; its lanes `0..skip` are left as they
+/// are (below the diagonal, or done by the previous chunk); `first` holds the diagonal.
+#[derive(Clone, Copy)]
+struct Window {
+    l: usize,
+    skip: usize,
+    first: bool,
+}
+
+/// The chunks of row `k` (`n ≥ lanes`). They end at column `n` when the row's first one,
+/// reaching left of the diagonal into entries no chunk of this row touches, starts at a
+/// column ≥ 0 (always for `n` a multiple of `lanes`): no two chunks overlap, so no load
+/// waits for the store of a partly overlapping chunk. Else they start at the diagonal and
+/// the last one is the row's last `lanes` columns.
+#[inline(always)]
+fn windows(n: usize, k: usize, lanes: usize) -> impl Iterator<Item = Window> {
+    let chunks = (n - k).div_ceil(lanes);
+    let aligned = lanes * chunks <= n;
+    let start = if aligned { n - lanes * chunks } else { k };
+    (0..chunks).map(move |c| {
+        let (l0, first) = (start + c * lanes, c == 0);
+        if aligned {
+            Window { l: l0, skip: if first { k - l0 } else { 0 }, first }
+        } else if l0 + lanes <= n {
+            Window { l: l0, skip: 0, first }
+        } else {
+            Window { l: n - lanes, skip: l0 + lanes - n, first }
         }
+    })
+}
+
+/// The lanes of chunk `w` of row `k` flagged in `mask` (their state untouched by the
+/// kernel), by `StepRule::step`; `g`, `g2` are the chunk's gradients.
+#[cold]
+#[allow(clippy::too_many_arguments)] // the chunk's identity and the field's three arrays
+fn redo_slow(
+    rule: &StepRule,
+    (k, n, w, diag_limit): (usize, usize, Window, f64),
+    g: &[f64],
+    g2: &[f64],
+    mask: u32,
+    m: &mut [f64],
+    alpha: &mut [f64],
+    meta_h: &mut [f64],
+) {
+    for i in (0..g.len()).filter(|i| mask & (1 << i) != 0) {
+        let e = k * n + w.l + i;
+        let limit = if w.l + i == k { diag_limit } else { rule.max_step };
+        let h = Some(&mut meta_h[e]);
+        m[e] -= rule.step(g[i], g2[i], limit, m[e], &mut alpha[e], h);
     }
 }
 
@@ -325,6 +248,21 @@ mod tests {
         }
     }
 
+    /// The kernels this CPU supports at `n` inputs.
+    fn kernels(n: usize) -> Vec<Kernel> {
+        let mut out = vec![Kernel::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if n >= avx::LANES && std::arch::is_x86_feature_detected!("avx") {
+                out.push(Kernel::Avx);
+            }
+            if n >= avx512::LANES && std::arch::is_x86_feature_detected!("avx512f") {
+                out.push(Kernel::Avx512);
+            }
+        }
+        out
+    }
+
     fn bits(v: &[f64]) -> Vec<u64> {
         v.iter().map(|x| x.to_bits()).collect()
     }
@@ -334,6 +272,7 @@ mod tests {
         let mut rng = Pcg64::seed_from_u64(7);
         let (mut untouched, mut refused, mut refused_large, mut taken, mut taken_large) =
             (0usize, 0, 0, 0, 0);
+        let mut runs = [0usize; 3];
         for trial in 0..3000 {
             let n = [1, 2, 3, 4, 5, 7, 8, 9, 13, 20][trial % 10];
             let f0 = random_field(&mut rng, n);
@@ -351,8 +290,7 @@ mod tests {
                 f0.metric.md_upper(&mut buf.pen);
             }
             let mut buf_ref = buf.clone();
-            let (mut fast, mut reference) = (f0.clone(), f0.clone());
-            full_steps_meta(&mut fast, &dx, &t, &rule, &mut buf);
+            let mut reference = f0.clone();
             full_steps::<true>(&mut reference, &dx, &t, &rule, &mut buf_ref);
             // The reference leaves the steps to its caller.
             let m_ref = reference.metric.m_mut();
@@ -361,9 +299,16 @@ mod tests {
                     m_ref[k * n + l] -= buf_ref.dq[k * n + l];
                 }
             }
-            assert_eq!(bits(fast.metric.m()), bits(reference.metric.m()), "M, trial {trial}");
-            assert_eq!(bits(&fast.alpha), bits(&reference.alpha), "alpha, trial {trial}");
-            assert_eq!(bits(&fast.meta_h), bits(&reference.meta_h), "h, trial {trial}");
+            // Every kernel this CPU runs at this `n` (the fastest is what `update` uses).
+            for kernel in kernels(n) {
+                let mut fast = f0.clone();
+                full_steps_with(kernel, &mut fast, &dx, &t, &rule, &mut buf.clone());
+                let what = format!("{kernel:?}, trial {trial}");
+                assert_eq!(bits(fast.metric.m()), bits(reference.metric.m()), "M, {what}");
+                assert_eq!(bits(&fast.alpha), bits(&reference.alpha), "alpha, {what}");
+                assert_eq!(bits(&fast.meta_h), bits(&reference.meta_h), "h, {what}");
+                runs[kernel as usize] += 1;
+            }
             // The cases covered, told apart by the reference's results: a refused step
             // halves α and keeps h; a non-finite gradient changes nothing; outside the
             // Taylor range the factor exp(Δ) leaves [0.95, 1.052].
@@ -388,6 +333,10 @@ mod tests {
                     }
                 }
             }
+        }
+        // Each kernel the CPU has ran on most trials.
+        for kernel in kernels(20) {
+            assert!(runs[kernel as usize] > 1000, "{kernel:?} ran {} times", runs[kernel as usize]);
         }
         let counts = [untouched, refused, refused_large, taken, taken_large];
         assert!(
