@@ -3,6 +3,10 @@
 //! kernel (`avx.rs`).
 
 #![allow(unsafe_code)]
+// The AVX-512 intrinsics are stable since Rust 1.89, above the workspace's declared
+// `rust-version` (1.85): raising it turns on lints that newer clippy applies elsewhere in
+// the workspace, a decision for the whole project, left open.
+#![allow(clippy::incompatible_msrv)]
 
 use super::{LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, redo_slow, row_terms, windows};
 use crate::lwpr::metric::{GradientTerms, StepRule};
