@@ -43,6 +43,10 @@ enum Kernel {
 impl Kernel {
     /// The fastest kernel for `n` inputs on this CPU (detection is cached by `std`).
     fn best(n: usize) -> Kernel {
+        #[cfg(test)]
+        if tests::SCALAR_ONLY.get() {
+            return Kernel::Scalar;
+        }
         #[cfg(target_arch = "x86_64")]
         {
             if n >= avx512::LANES && std::arch::is_x86_feature_detected!("avx512f") {
@@ -201,6 +205,44 @@ mod tests {
     use crate::metric::Metric;
     use rand::{RngExt, SeedableRng};
     use rand_pcg::Pcg64;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Makes `Kernel::best` pick the scalar reference on this thread.
+        pub(super) static SCALAR_ONLY: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// Whole models: an LWPR with full metrics and IDBD trained on the same samples through
+    /// the vector kernels and through the scalar reference ends up identical.
+    #[test]
+    fn a_model_trained_with_the_kernels_equals_one_trained_with_the_scalar_rule() {
+        for (n, reference_steps) in [(9, true), (9, false), (5, true)] {
+            let params = crate::LwprParams::new(n, 1)
+                .init_d(0.5)
+                .init_alpha(250.0)
+                .w_gen(0.2)
+                .diag_only(false)
+                .meta(true)
+                .meta_rate(250.0)
+                .reference_steps(reference_steps);
+            let train = |scalar: bool| {
+                SCALAR_ONLY.set(scalar);
+                let mut model = params.clone().build().unwrap();
+                let mut rng = Pcg64::seed_from_u64(3);
+                let mut yp = [0.0];
+                for _ in 0..1500 {
+                    let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let y = (2.0 * x[0]).sin() * x[1] + 0.3 * x[2] * x[2];
+                    model.update(&x, &[y], &mut yp).unwrap();
+                }
+                SCALAR_ONLY.set(false);
+                model
+            };
+            let (fast, scalar) = (train(false), train(true));
+            assert!(fast.n_fields()[0] > 1, "n = {n}: the metric must have moved fields");
+            assert!(fast == scalar, "n = {n}, reference_steps = {reference_steps}");
+        }
+    }
 
     /// `±10^e` with `e` uniform in `lo..hi`.
     fn log_uniform(rng: &mut Pcg64, lo: f64, hi: f64) -> f64 {
