@@ -101,7 +101,7 @@ pub fn learn(
             }
             model.learn(data.xi(i), data.yi(i))?;
             done += 1;
-            if done % 512 == 0 {
+            if done.is_multiple_of(512) {
                 bar.set_position(done);
                 let rate = done as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 bar.set_message(format!("{rate:.0} samples/s, fields {:?}", model.n_fields()));

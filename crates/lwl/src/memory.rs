@@ -190,7 +190,7 @@ impl Memory {
     pub(crate) fn from_rows(n_in: usize, n_out: usize, rows: Vec<f64>) -> Result<Memory> {
         let mut m = Memory::new(n_in, n_out);
         let c = m.n_cols();
-        if c == 0 || rows.len() % c != 0 {
+        if c == 0 || !rows.len().is_multiple_of(c) {
             return Err(Error::Format {
                 reason: format!("{} stored values are not rows of {c} columns", rows.len()),
             });

@@ -129,7 +129,7 @@ impl OutputModel {
         self.fields.push(f);
         let k = self.fields.len() - 1;
         if self.n >= BLOCKED_FROM {
-            if k % LANES == 0 {
+            if k.is_multiple_of(LANES) {
                 let len = self.block_c.len() + self.n * LANES;
                 self.block_c.resize(len, 0.0);
                 self.block_d.resize(len, 0.0);
@@ -241,7 +241,7 @@ impl OutputModel {
                 self.refresh_block(j);
             }
             let last = self.fields.len();
-            if last % LANES != 0 {
+            if !last.is_multiple_of(LANES) {
                 let (base, lane) = ((last / LANES) * n * LANES, last % LANES);
                 for i in 0..n {
                     self.block_c[base + i * LANES + lane] = 0.0;

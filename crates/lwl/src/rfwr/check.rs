@@ -121,7 +121,7 @@ impl Rfwr {
             .map_err(|e| bad(format!("cannot encode the random generator: {e}")))?;
         let image: PcgImage = postcard::from_bytes(&bytes)
             .map_err(|e| bad(format!("random generator state: {e}")))?;
-        if image.increment % 2 == 0 {
+        if image.increment.is_multiple_of(2) {
             return Err(bad("random generator increment is even (not a PCG stream)".into()));
         }
         Ok(())

@@ -140,9 +140,8 @@ impl Rows<'_> {
 #[inline(always)]
 fn row_terms(m: &[f64], n: usize, k: usize, rule: &StepRule) -> (f64, f64) {
     let row_sq = m[k * n + k..k * n + n].iter().map(|v| v * v).sum();
-    // With `one_sided` no relative cap on the diagonal (see `full_steps`).
-    let diag = if rule.one_sided { rule.max_step } else { rule.diagonal_limit(m[k * n + k]) };
-    (row_sq, diag)
+    // No relative cap on the diagonal of a full `M` (see `full_steps`).
+    (row_sq, rule.max_step)
 }
 
 /// One chunk of `lanes` entries `(k, l..l + lanes)`; its lanes `0..skip` are left as they
@@ -324,7 +323,8 @@ mod tests {
                 meta: true,
                 meta_rate: [0.0, 1.0, 250.0, 1e4][rng.random_range(0..4)],
                 max_step: log_uniform(&mut rng, -4.0, 0.0).abs(),
-                one_sided: rng.random::<bool>(),
+                // The default bound (0.3), a tight one, or none (`reference_steps`).
+                max_growth: [0.3, 0.05, f64::INFINITY][rng.random_range(0..3)],
             };
             let mut buf = MetricScratch::new(n, n * n);
             f0.metric.m_times(&dx, &mut buf.mdx);

@@ -68,6 +68,7 @@ pub(super) unsafe fn step_rows(
     let sign = splat(-0.0);
     let inf = splat(f64::INFINITY);
     let max_step = splat(rule.max_step);
+    let (unbounded, growth_rate) = (rule.max_growth == f64::INFINITY, splat(rule.max_growth));
     for k in 0..n {
         let row0 = k * n;
         let (row_sq, diag_limit) = row_terms(m, n, k, rule);
@@ -121,19 +122,22 @@ pub(super) unsafe fn step_rows(
             let a = _mm256_blendv_pd(a, alpha_max, _mm256_cmp_pd::<_CMP_GT_OQ>(a, alpha_max));
             let step = _mm256_mul_pd(a, g);
             let abs_step = _mm256_andnot_pd(sign, step);
-            let refused = if rule.one_sided {
-                // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN
-                // `m` (never refused).
-                let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
-                let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
-                let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
-                _mm256_and_pd(
-                    _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
-                    _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl),
-                )
+            // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN `m`
+            // (never refused). Refused: shrinking |m| beyond `limit` or growing it beyond
+            // `StepRule::growth_limit` (`max(rate·|m|, max_step)`, ∞ when unbounded).
+            let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
+            let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
+            let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
+            let growth = if unbounded {
+                inf
             } else {
-                _mm256_cmp_pd::<_CMP_GT_OQ>(abs_step, limit)
+                _mm256_max_pd(_mm256_mul_pd(growth_rate, _mm256_andnot_pd(sign, mkl)), max_step)
             };
+            let too_far = _mm256_or_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_xor_pd(shrink, sign), growth),
+            );
+            let refused = _mm256_and_pd(too_far, _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl));
             // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
             let x = _mm256_sub_pd(one, _mm256_mul_pd(a, g2));
             let x = _mm256_and_pd(x, _mm256_cmp_pd::<_CMP_GT_OQ>(x, zero));

@@ -3,10 +3,7 @@
 //! kernel (`avx.rs`).
 
 #![allow(unsafe_code)]
-// The AVX-512 intrinsics are stable since Rust 1.89, above the workspace's declared
-// `rust-version` (1.85): raising it turns on lints that newer clippy applies elsewhere in
-// the workspace, a decision for the whole project, left open.
-#![allow(clippy::incompatible_msrv)]
+// The AVX-512 intrinsics are stable since Rust 1.89, the workspace's `rust-version`.
 
 use super::{LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, redo_slow, row_terms, windows};
 use crate::lwpr::metric::{GradientTerms, StepRule};
@@ -71,6 +68,7 @@ pub(super) unsafe fn step_rows(
     let sign = splat(-0.0);
     let inf = splat(f64::INFINITY);
     let max_step = splat(rule.max_step);
+    let (unbounded, growth_rate) = (rule.max_growth == f64::INFINITY, splat(rule.max_growth));
     for k in 0..n {
         let row0 = k * n;
         let (row_sq, diag_limit) = row_terms(m, n, k, rule);
@@ -124,18 +122,22 @@ pub(super) unsafe fn step_rows(
                 _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(a, alpha_max), a, alpha_max);
             let step = _mm512_mul_pd(a, g);
             let abs_step = _mm512_abs_pd(step);
-            let refused = if rule.one_sided {
-                // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN
-                // `m` (never refused).
-                let flipped = bits!(_mm512_xor_si512, step, bits!(_mm512_and_si512, mkl, sign));
-                let at_zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(mkl, zero);
-                let neg_abs = bits!(_mm512_or_si512, abs_step, sign);
-                let shrink = _mm512_mask_blend_pd(at_zero, flipped, neg_abs);
-                _mm512_cmp_pd_mask::<_CMP_GT_OQ>(shrink, limit)
-                    & _mm512_cmp_pd_mask::<_CMP_ORD_Q>(mkl, mkl)
+            // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN `m`
+            // (never refused). Refused: shrinking |m| beyond `limit` or growing it beyond
+            // `StepRule::growth_limit` (`max(rate·|m|, max_step)`, ∞ when unbounded).
+            let flipped = bits!(_mm512_xor_si512, step, bits!(_mm512_and_si512, mkl, sign));
+            let at_zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(mkl, zero);
+            let neg_abs = bits!(_mm512_or_si512, abs_step, sign);
+            let shrink = _mm512_mask_blend_pd(at_zero, flipped, neg_abs);
+            let growth = if unbounded {
+                inf
             } else {
-                _mm512_cmp_pd_mask::<_CMP_GT_OQ>(abs_step, limit)
+                _mm512_max_pd(_mm512_mul_pd(growth_rate, _mm512_abs_pd(mkl)), max_step)
             };
+            let grown = bits!(_mm512_xor_si512, shrink, sign);
+            let refused = (_mm512_cmp_pd_mask::<_CMP_GT_OQ>(shrink, limit)
+                | _mm512_cmp_pd_mask::<_CMP_GT_OQ>(grown, growth))
+                & _mm512_cmp_pd_mask::<_CMP_ORD_Q>(mkl, mkl);
             // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
             let x = _mm512_sub_pd(one, _mm512_mul_pd(a, g2));
             let positive = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(x, zero);
