@@ -43,7 +43,7 @@ pub struct OutputModel {
 const ANCHOR_TRIES: usize = 8;
 
 /// Fields per block of the blocked screening layout.
-const LANES: usize = 4;
+const LANES: usize = 8;
 
 /// Input dimension from which the exhaustive diagonal screening runs over blocks of fields
 /// (below it the per-field loops are fully unrolled, see `scan_fixed`).
@@ -512,10 +512,10 @@ impl OutputModel {
     }
 }
 
-/// The body of [`OutputModel::blend_with`], compiled for AVX2 and AVX as well and picked at
+/// The body of [`OutputModel::blend_with`], compiled for AVX-512, AVX2 and AVX as well and picked at
 /// run time: the screening and the local models then run in wider registers with the same
 /// operations in the same order (no fused multiply-adds), so the same bits on every machine.
-#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 fn blend_in(
     out: &OutputModel,
     xn: &[f64],
@@ -564,7 +564,7 @@ impl OutputModel {
 
 /// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`), compiled
 /// for AVX2 and AVX as well, like [`blend_in`].
-#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 fn collect_active(
     out: &OutputModel,
     diag: bool,
