@@ -38,6 +38,7 @@ class LWPR:
     cutoff: float
     max_projections: int
     direction_terms: bool
+    bounded_steps: bool
     reference_steps: bool
     norm_in: list[float]
     norm_out: list[float]
@@ -65,6 +66,7 @@ class LWPR:
         cutoff: float = ...,
         max_projections: int = ...,
         direction_terms: bool = ...,
+        bounded_steps: bool = ...,
         reference_steps: bool = ...,
         norm_in: Union[float, Sequence[float], _ArrayLike] = ...,
         norm_out: Union[float, Sequence[float], _ArrayLike] = ...,

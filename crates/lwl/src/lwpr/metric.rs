@@ -55,6 +55,31 @@ const LOO_START_FRACTION: f64 = 0.1;
 /// and at 0.15 cross20d seed 2 keeps one global field (nMSE 1.0).
 const MAX_UNCOUNTED_WEIGHT: f64 = 0.3;
 
+/// Which rule set the metric steps follow: [`LwprParams::bounded_steps`] and
+/// [`LwprParams::reference_steps`] (which wins).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Steps {
+    /// The default: any step larger than `0.1·max|M|` (diagonal entries: 30 % of
+    /// themselves) is refused, `J = E/stat_w`, statistics from `n_in` samples.
+    Guarded,
+    /// Narrowing steps bounded at 30 % growth, the uncounted weight in `W` capped at 30 %.
+    Bounded,
+    /// The reference library's rules, unbounded.
+    Reference,
+}
+
+impl Steps {
+    pub(crate) fn of(p: &LwprParams) -> Steps {
+        if p.reference_steps {
+            Steps::Reference
+        } else if p.bounded_steps {
+            Steps::Bounded
+        } else {
+            Steps::Guarded
+        }
+    }
+}
+
 /// Effective samples a projection must have seen, at forgetting factor `lambda`, before its
 /// leave-one-out statistics start: `0.1/(1 − λ)`, at least `n_in`. Without forgetting
 /// (`λ = 1`) there is no memory window (the reference's rule would never start): `n_in`,
@@ -136,16 +161,16 @@ impl Field {
         trace: &Trace,
         direction_terms: bool,
         meta: bool,
-        reference: bool,
+        steps: Steps,
         a: &mut [f64],
     ) -> CostDerivatives {
         let n = self.c.len();
         let lam = self.lambda;
         let n_proj = self.proj.len();
-        // From 0.1/(1 − λ) samples in both rule sets (from `n_in`, the default rules reach
-        // 0.48 instead of 0.34 on arm7 21-D in temporal order, 5 epochs, seed 1, with
-        // 930-2,960 fields per torque).
-        let start = loo_start(lam, n);
+        // Bounded and reference rules: from 0.1/(1 − λ) samples (from `n_in`, the bounded
+        // rules reach 0.48 instead of 0.34 on arm7 21-D in temporal order, 5 epochs, seed 1,
+        // with 930-2,960 fields per torque).
+        let start = if steps == Steps::Guarded { n as f64 } else { loo_start(lam, n) };
         let field_w = self.w_sum;
         let mut out = CostDerivatives { dj_dw: 0.0, d2j_dw2: 0.0, active: false };
         for r in 0..n_proj {
@@ -179,10 +204,12 @@ impl Field {
                 self.sum_e2 = lam * self.sum_e2 + w * e * e;
                 self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
             }
-            let big_w = if reference {
-                field_w
-            } else {
-                pj.stat_w + (field_w - pj.stat_w).clamp(0.0, MAX_UNCOUNTED_WEIGHT * pj.stat_w)
+            let big_w = match steps {
+                Steps::Reference => field_w,
+                Steps::Bounded => {
+                    pj.stat_w + (field_w - pj.stat_w).clamp(0.0, MAX_UNCOUNTED_WEIGHT * pj.stat_w)
+                }
+                Steps::Guarded => pj.stat_w,
             };
             let ps = p_inv * s;
             let inv_w = 1.0 / big_w;
@@ -226,8 +253,8 @@ impl Field {
         buf: &mut MetricScratch,
     ) {
         let n = self.c.len();
-        let deriv =
-            self.loo_statistics(w, trace, p.direction_terms, p.meta, p.reference_steps, &mut buf.a);
+        let steps = Steps::of(p);
+        let deriv = self.loo_statistics(w, trace, p.direction_terms, p.meta, steps, &mut buf.a);
         if !p.update_d
             || !deriv.active
             || self.n_data <= 2.0 * n as f64
@@ -241,16 +268,18 @@ impl Field {
         let kernel: Kernel = p.kernel;
         let dw_dq = kernel.dweight_dq(q, w);
         let d2w_dq2 = kernel.d2weight_dq2(q, w);
-        // Table 3's W^(n+1) in the penalty's weight `w/W`, as the reference (both rule sets:
-        // with the statistics' `stat_w` here the default rules reach 0.53 instead of 0.34 on
-        // arm7 21-D in temporal order, 5 epochs, seed 1).
-        let pen_scale = w / self.w_sum * p.penalty / n as f64;
+        // Bounded and reference rules: Table 3's W^(n+1) in the penalty's weight `w/W`, as the
+        // reference (with the statistics' `stat_w` here the bounded rules reach 0.53 instead
+        // of 0.34 on arm7 21-D in temporal order, 5 epochs, seed 1).
+        let big_w = if steps == Steps::Guarded { self.proj[0].stat_w } else { self.w_sum };
+        let pen_scale = w / big_w * p.penalty / n as f64;
         let max_step = 0.1 * self.metric.max_abs_m();
         let rule = StepRule {
             meta: p.meta,
             meta_rate: p.meta_rate,
             max_step,
-            max_growth: if p.reference_steps { f64::INFINITY } else { MAX_RELATIVE_GROWTH },
+            max_growth: if steps == Steps::Reference { f64::INFINITY } else { MAX_RELATIVE_GROWTH },
+            symmetric: steps == Steps::Guarded,
         };
         if self.metric.is_diagonal() {
             // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
@@ -355,10 +384,12 @@ fn full_steps<const META: bool>(
                 }
                 None => (0.0, None),
             };
-            // No relative cap on the diagonal: in a full `M` a diagonal entry is not the width
-            // along an axis, and narrowing the field along a direction that is not an axis
-            // must lower some (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
-            steps[j] = rule.step(g, g2, rule.max_step, mkl, &mut alpha_row[j], h);
+            // Bounded and reference rules: no relative cap on the diagonal: in a full `M` a
+            // diagonal entry is not the width along an axis, and narrowing the field along a
+            // direction that is not an axis must lower some (`M_kk² = D_kk − Σ_(j<k) M_jk²`).
+            let limit =
+                if j == 0 && rule.symmetric { rule.diagonal_limit(mkl) } else { rule.max_step };
+            steps[j] = rule.step(g, g2, limit, mkl, &mut alpha_row[j], h);
         }
     }
 }
@@ -370,6 +401,8 @@ struct StepRule {
     max_step: f64,
     /// Largest growth of `|M_kl|` relative to itself (∞ with `reference_steps`).
     max_growth: f64,
+    /// The guarded rules: a growth of `|M_kl|` is limited like a decrease (`limit`).
+    symmetric: bool,
 }
 
 impl StepRule {
@@ -394,9 +427,11 @@ impl StepRule {
     /// always grow by `0.1·max|M|`, so that an off-diagonal entry at 0 and a small diagonal
     /// entry can still move. Our addition.
     #[inline]
-    fn growth_limit(&self, m: f64) -> f64 {
+    fn growth_limit(&self, m: f64, limit: f64) -> f64 {
         // ∞·0 would be NaN (and `NaN.max(x)` is `x`): the reference bound is ∞ from 0 too.
-        if self.max_growth == f64::INFINITY {
+        if self.symmetric {
+            limit
+        } else if self.max_growth == f64::INFINITY {
             f64::INFINITY
         } else {
             (self.max_growth * m.abs()).max(self.max_step)
@@ -438,7 +473,7 @@ impl StepRule {
         let shrink = |step: f64| if m == 0.0 { -step.abs() } else { step * m.signum() };
         let refused = |step: f64| {
             let toward_zero = shrink(step);
-            toward_zero > limit || -toward_zero > self.growth_limit(m)
+            toward_zero > limit || -toward_zero > self.growth_limit(m, limit)
         };
         match h {
             Some(h) => {
@@ -521,16 +556,22 @@ mod tests {
 
     /// The `reference_steps` rule: narrowing unbounded.
     fn rule(max_step: f64) -> StepRule {
-        StepRule { meta: false, meta_rate: 0.0, max_step, max_growth: f64::INFINITY }
+        StepRule {
+            meta: false,
+            meta_rate: 0.0,
+            max_step,
+            max_growth: f64::INFINITY,
+            symmetric: false,
+        }
     }
 
     #[test]
-    fn by_default_a_narrowing_step_grows_an_entry_by_at_most_30_percent() {
+    fn with_bounded_steps_a_narrowing_step_grows_an_entry_by_at_most_30_percent() {
         let r = StepRule { max_growth: MAX_RELATIVE_GROWTH, ..rule(0.1) };
-        assert_eq!(r.growth_limit(2.0), 0.6);
+        assert_eq!(r.growth_limit(2.0, 0.1), 0.6);
         // Small entries may always move by 0.1·max|M|.
-        assert_eq!(r.growth_limit(0.1), 0.1);
-        assert_eq!(r.growth_limit(0.0), 0.1);
+        assert_eq!(r.growth_limit(0.1, 0.1), 0.1);
+        assert_eq!(r.growth_limit(0.0, 0.1), 0.1);
         // M = 2: subtracting −0.7 grows it by 35 %: refused, α halved; −0.5 (25 %) taken.
         let mut alpha = 1.0;
         assert_eq!(r.step(-0.7, 0.0, 0.1, 2.0, &mut alpha, None), 0.0);
@@ -550,7 +591,7 @@ mod tests {
         assert_eq!(r.step(0.2, 0.0, 0.1, 2.0, &mut alpha, None), 0.0);
         let mut alpha = 1.0;
         assert_eq!(rule(0.1).step(-0.7, 0.0, 0.1, 2.0, &mut alpha, None), -0.7);
-        assert_eq!(rule(0.1).growth_limit(0.0), f64::INFINITY);
+        assert_eq!(rule(0.1).growth_limit(0.0, 0.1), f64::INFINITY);
         // With IDBD a refused growth leaves the trace alone.
         let mr = StepRule { meta: true, meta_rate: 0.0, ..r };
         let (mut alpha, mut h) = (1.0, 0.5);
@@ -612,11 +653,12 @@ mod tests {
         assert_eq!(loo_start(1.0, 3), 3.0);
     }
 
-    /// A 1-D field fed y = x + noise: its statistics start after loo_start samples; the
-    /// returned ∂J/∂w must use `W` = the field's `w_sum` (Table 3's `W^(n+1)`) with
-    /// `reference`, else `stat_w + min(w_sum − stat_w, 0.3·stat_w)`. Returns how many updates
-    /// the cap bound and how many it did not.
-    fn check_cost_normalisation(reference: bool) -> (usize, usize) {
+    /// A 1-D field fed y = x + noise: its statistics start after `loo_start` samples (bounded
+    /// and reference rules) or after `n_in` (guarded); the returned ∂J/∂w must use `W` = the
+    /// field's `w_sum` (Table 3's `W^(n+1)`) with the reference rules,
+    /// `stat_w + min(w_sum − stat_w, 0.3·stat_w)` with the bounded ones, `stat_w` with the
+    /// guarded ones. Returns how many updates the cap bound and how many it did not.
+    fn check_cost_normalisation(steps: Steps) -> (usize, usize) {
         let metric = crate::metric::Metric::diagonal(&[1.0]).unwrap();
         let mut f = Field::new(&[0.0], metric, 1, 1.0, false, 0.99, 1e-10);
         let mut trace = Trace::new(1, 1);
@@ -635,8 +677,9 @@ mod tests {
             f.update_regression(&[x], y, w, false, &mut trace);
             let (e_old, h_old, r_old) = (f.proj[0].e, f.proj[0].h, f.proj[0].r);
             let lev = w * trace.s[0] * trace.s[0] / f.proj[0].ss;
-            let d = f.loo_statistics(w, &trace, false, false, reference, &mut a);
-            let started = f.proj[0].n_data > loo_start(f.lambda, 1);
+            let d = f.loo_statistics(w, &trace, false, false, steps, &mut a);
+            let start = if steps == Steps::Guarded { 1.0 } else { loo_start(f.lambda, 1) };
+            let started = f.proj[0].n_data > start;
             assert_eq!(d.active, started && lev < MAX_LEVERAGE, "update {i}");
             if !d.active && started {
                 continue;
@@ -649,8 +692,10 @@ mod tests {
                 let p_inv = 1.0 / f.proj[0].ss;
                 let e_cv = e / (1.0 - w * p_inv * s * s);
                 let (stat_w, w_sum) = (f.proj[0].stat_w, f.w_sum);
-                let big_w = if reference {
+                let big_w = if steps == Steps::Reference {
                     w_sum
+                } else if steps == Steps::Guarded {
+                    stat_w
                 } else if w_sum - stat_w > 0.3 * stat_w {
                     capped += 1;
                     1.3 * stat_w
@@ -678,13 +723,48 @@ mod tests {
 
     #[test]
     fn the_reference_cost_is_normalised_by_all_weights_of_the_field() {
-        check_cost_normalisation(true);
+        check_cost_normalisation(Steps::Reference);
     }
 
     #[test]
-    fn by_default_the_uncounted_weight_in_the_cost_is_capped_at_30_percent() {
-        let (capped, free) = check_cost_normalisation(false);
+    fn with_bounded_steps_the_uncounted_weight_in_the_cost_is_capped_at_30_percent() {
+        let (capped, free) = check_cost_normalisation(Steps::Bounded);
         assert!(capped > 0 && free > 0, "capped {capped}, free {free}");
+    }
+
+    #[test]
+    fn by_default_the_cost_is_normalised_by_the_weights_the_statistics_counted() {
+        check_cost_normalisation(Steps::Guarded);
+    }
+
+    #[test]
+    fn the_rule_set_follows_the_parameters() {
+        let p = LwprParams::new(2, 1);
+        assert_eq!(Steps::of(&p), Steps::Guarded);
+        assert_eq!(Steps::of(&p.clone().bounded_steps(true)), Steps::Bounded);
+        assert_eq!(
+            Steps::of(&p.clone().bounded_steps(true).reference_steps(true)),
+            Steps::Reference
+        );
+        assert_eq!(Steps::of(&p.reference_steps(true)), Steps::Reference);
+    }
+
+    #[test]
+    fn by_default_any_large_step_is_refused() {
+        let r = StepRule { symmetric: true, max_growth: MAX_RELATIVE_GROWTH, ..rule(0.1) };
+        // Shrinking or growing M = 1 by 0.5: refused, α halved.
+        for step in [0.5, -0.5] {
+            let mut alpha = 1.0;
+            assert_eq!(r.step(step, 0.0, 0.1, 1.0, &mut alpha, None), 0.0);
+            assert_eq!(alpha, 0.5);
+        }
+        // From 0 as well; small steps either way are taken.
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.5, 0.0, 0.1, 0.0, &mut alpha, None), 0.0);
+        let mut alpha = 1.0;
+        assert_eq!(r.step(0.05, 0.0, 0.1, 1.0, &mut alpha, None), 0.05);
+        assert_eq!(r.step(-0.05, 0.0, 0.1, 1.0, &mut alpha, None), -0.05);
+        assert_eq!(alpha, 1.0);
     }
 
     #[test]

@@ -40,7 +40,8 @@ pub enum InitD {
 /// | `cutoff` | 0.001 | fields activated at most this much are skipped in update and prediction |
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
 /// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
-/// | `reference_steps` | false | the reference library's metric-step rules unbounded: every narrowing step taken and Table 3's `W^(n+1)` in the cost uncapped (by default both are bounded at 30 %) |
+/// | `bounded_steps` | false | bounded narrowing rules: a field created wider than the data narrows (see below); better on shuffled data, worse in temporal order |
+/// | `reference_steps` | false | the reference library's metric-step rules, unbounded (overrides `bounded_steps`) |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -91,14 +92,24 @@ pub struct LwprParams {
     pub max_projections: usize,
     /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
     pub direction_terms: bool,
-    /// The reference library's metric-step rules, unbounded (see `lwpr/metric.rs`). Both rule
-    /// sets refuse a step that would shrink `|M_kl|` by more than `0.1·max|M|`, put no
-    /// relative cap on the diagonal of a full `M`, start the leave-one-out statistics after
-    /// `0.1/(1 − λ)` samples and use the field's `W^(n+1)` in the penalty. With
-    /// `reference_steps` every narrowing step is taken and the cost is `E/W^(n+1)`; by
-    /// default a narrowing step grows `|M_kl|` by at most `max(30 %, 0.1·max|M|)` and the
-    /// weight the statistics have not counted enters `W` up to 30 % of the weight they have
-    /// (unbounded, both make arm7 fields narrow without end: 2,000-2,600 fields per torque).
+    /// The bounded metric-step rules (see `lwpr/metric.rs`; `reference_steps` overrides
+    /// it). By default (the guarded rules) any step larger than `0.1·max|M|` is refused
+    /// and halves the learning rate (a diagonal entry may also shrink by at most 30 % per
+    /// step), the cost is `E/W` over the weight the leave-one-out statistics counted, which
+    /// start after `n_in` samples. The bounded rules refuse only a step that shrinks `|M_kl|`
+    /// by more than `0.1·max|M|` or grows it by more than `max(30 %, 0.1·max|M|)`, let the
+    /// weight the statistics have not counted enter `W` up to 30 % of the weight they have,
+    /// start the statistics after `0.1/(1 − λ)` samples, use `W^(n+1)` in the penalty and
+    /// put no relative cap on the diagonal of a full `M`. That pressure narrows a field
+    /// created wider than the data: with the reference's cross10d/20d settings
+    /// (`init_d = 0.25`) the guarded rules keep one global field on 2 seeds of 3 (nMSE 1.0).
+    /// It also grows 2-3× more fields elsewhere, and on arm7 in temporal order it is worse
+    /// (README, LWPR figures).
+    #[serde(default)]
+    pub bounded_steps: bool,
+    /// The reference library's metric-step rules, unbounded: every narrowing step is taken
+    /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps` (unbounded, both make arm7
+    /// fields narrow without end: 2,000-2,600 fields per torque).
     #[serde(default)]
     pub reference_steps: bool,
     /// Input divisors.
@@ -127,6 +138,7 @@ pub const LWPR_KEYS: &[&str] = &[
     "cutoff",
     "max_projections",
     "direction_terms",
+    "bounded_steps",
     "reference_steps",
     "norm_in",
     "norm_out",
@@ -162,6 +174,7 @@ impl LwprParams {
             cutoff: 0.001,
             max_projections: n_in,
             direction_terms: false,
+            bounded_steps: false,
             reference_steps: false,
             norm_in: vec![1.0; n_in],
             norm_out: vec![1.0; n_out],
@@ -224,6 +237,8 @@ impl LwprParams {
         max_projections: usize,
         /// Sets `direction_terms`.
         direction_terms: bool,
+        /// Sets `bounded_steps`.
+        bounded_steps: bool,
         /// Sets `reference_steps`.
         reference_steps: bool,
         /// Sets `norm_in`.
@@ -372,6 +387,7 @@ impl ParamText for LwprParams {
             "cutoff" => self.cutoff = f()?,
             "max_projections" => self.max_projections = parse::usize_value(key, value)?,
             "direction_terms" => self.direction_terms = b()?,
+            "bounded_steps" => self.bounded_steps = b()?,
             "reference_steps" => self.reference_steps = b()?,
             "norm_in" => self.norm_in = broadcast(key, parse::f64_list(key, value)?, self.n_in)?,
             "norm_out" => self.norm_out = broadcast(key, parse::f64_list(key, value)?, self.n_out)?,

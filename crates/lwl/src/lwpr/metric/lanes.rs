@@ -140,8 +140,10 @@ impl Rows<'_> {
 #[inline(always)]
 fn row_terms(m: &[f64], n: usize, k: usize, rule: &StepRule) -> (f64, f64) {
     let row_sq = m[k * n + k..k * n + n].iter().map(|v| v * v).sum();
-    // No relative cap on the diagonal of a full `M` (see `full_steps`).
-    (row_sq, rule.max_step)
+    // The relative cap on the diagonal of a full `M` only with the guarded rules (see
+    // `full_steps`).
+    let diag = if rule.symmetric { rule.diagonal_limit(m[k * n + k]) } else { rule.max_step };
+    (row_sq, diag)
 }
 
 /// One chunk of `lanes` entries `(k, l..l + lanes)`; its lanes `0..skip` are left as they
@@ -215,7 +217,9 @@ mod tests {
     /// the vector kernels and through the scalar reference ends up identical.
     #[test]
     fn a_model_trained_with_the_kernels_equals_one_trained_with_the_scalar_rule() {
-        for (n, reference_steps) in [(9, true), (9, false), (5, true)] {
+        for (n, reference_steps, bounded) in
+            [(9, true, false), (9, false, true), (9, false, false), (5, true, false)]
+        {
             let params = crate::LwprParams::new(n, 1)
                 .init_d(0.5)
                 .init_alpha(250.0)
@@ -223,7 +227,8 @@ mod tests {
                 .diag_only(false)
                 .meta(true)
                 .meta_rate(250.0)
-                .reference_steps(reference_steps);
+                .reference_steps(reference_steps)
+                .bounded_steps(bounded);
             let train = |scalar: bool| {
                 SCALAR_ONLY.set(scalar);
                 let mut model = params.clone().build().unwrap();
@@ -239,7 +244,7 @@ mod tests {
             };
             let (fast, scalar) = (train(false), train(true));
             assert!(fast.n_fields()[0] > 1, "n = {n}: the metric must have moved fields");
-            assert!(fast == scalar, "n = {n}, reference_steps = {reference_steps}");
+            assert!(fast == scalar, "n = {n}, reference {reference_steps}, bounded {bounded}");
         }
     }
 
@@ -323,8 +328,10 @@ mod tests {
                 meta: true,
                 meta_rate: [0.0, 1.0, 250.0, 1e4][rng.random_range(0..4)],
                 max_step: log_uniform(&mut rng, -4.0, 0.0).abs(),
-                // The default bound (0.3), a tight one, or none (`reference_steps`).
-                max_growth: [0.3, 0.05, f64::INFINITY][rng.random_range(0..3)],
+                // The bounded rules' 0.3, a tight bound, none (`reference_steps`), or the
+                // guarded rules (growth limited like a decrease).
+                max_growth: [0.3, 0.05, f64::INFINITY, 0.3][rng.random_range(0..4)],
+                symmetric: rng.random_range(0..4) == 0,
             };
             let mut buf = MetricScratch::new(n, n * n);
             f0.metric.m_times(&dx, &mut buf.mdx);

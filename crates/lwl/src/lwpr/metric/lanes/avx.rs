@@ -128,7 +128,9 @@ pub(super) unsafe fn step_rows(
             let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
             let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
             let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
-            let growth = if unbounded {
+            let growth = if rule.symmetric {
+                limit
+            } else if unbounded {
                 inf
             } else {
                 _mm256_max_pd(_mm256_mul_pd(growth_rate, _mm256_andnot_pd(sign, mkl)), max_step)

@@ -129,7 +129,9 @@ pub(super) unsafe fn step_rows(
             let at_zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(mkl, zero);
             let neg_abs = bits!(_mm512_or_si512, abs_step, sign);
             let shrink = _mm512_mask_blend_pd(at_zero, flipped, neg_abs);
-            let growth = if unbounded {
+            let growth = if rule.symmetric {
+                limit
+            } else if unbounded {
                 inf
             } else {
                 _mm512_max_pd(_mm512_mul_pd(growth_rate, _mm512_abs_pd(mkl)), max_step)
