@@ -13,6 +13,7 @@ print(' '.join(sys.argv[1:]), '| nMSE', round(r['nmse_mean'],4), [round(v,3) for
 " "$@"; }
 REF2="--set init_d=50 --set init_alpha=250 --set w_gen=0.2"
 RS="--set reference_steps=true"
+BS="--set bounded_steps=true"
 OURS2="--set init_d=50 --set init_alpha=250 --set w_gen=0.3 --set init_lambda=0.99 --set kernel=bisquare"
 REF10="--set init_d=0.25 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set meta_rate=250 --set w_prune=0.7"
 OURS10="--set init_d=50 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7"
@@ -28,11 +29,15 @@ for section in $sections; do
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 --json | summary "cross2d stream ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $RS --json | summary "cross2d 500x20 ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $BS --json | summary "cross2d 500x20 ref+bounded_steps seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $RS --json | summary "cross2d stream ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $BS --json | summary "cross2d stream ref+bounded_steps seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $RS --json | summary "cross10d ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $BS --json | summary "cross10d ref+bounded_steps seed $s"; done
       for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $RS --json | summary "cross20d ref+reference_steps seed $s"; done
+      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $BS --json | summary "cross20d ref+bounded_steps seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
       for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
       ;;
