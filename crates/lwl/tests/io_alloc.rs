@@ -69,7 +69,7 @@ fn crc32(data: &[u8]) -> u32 {
 
 fn reseal(payload: &[u8]) -> Vec<u8> {
     let mut out = b"LWLMODEL".to_vec();
-    out.extend_from_slice(&1u32.to_le_bytes());
+    out.extend_from_slice(&lwl::io::FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&crc32(payload).to_le_bytes());
     out.extend_from_slice(payload);

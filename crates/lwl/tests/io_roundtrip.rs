@@ -159,7 +159,7 @@ fn damaged_binary_files_name_what_is_wrong() {
 /// so that the decoder (not the checksum) has to catch the fault.
 fn reseal(payload: &[u8]) -> Vec<u8> {
     let mut out = b"LWLMODEL".to_vec();
-    out.extend_from_slice(&1u32.to_le_bytes());
+    out.extend_from_slice(&lwl::io::FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&crc32fast_hash(payload).to_le_bytes());
     out.extend_from_slice(payload);
@@ -237,12 +237,32 @@ fn hostile_lengths_do_not_allocate_beyond_the_file() {
     assert!(reason(hostile.as_bytes()).contains("memory"), "{}", reason(hostile.as_bytes()));
 }
 
+/// Version 1 (before `cv_folds`, `reference_steps`, `bounded_steps`): its JSON files load
+/// with those parameters at their defaults; its binary files are refused by name.
+#[test]
+fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
+    let json = String::from_utf8(valid(Encoding::Json)).unwrap();
+    let old = json
+        .replacen("\"format_version\":2", "\"format_version\":1", 1)
+        .replacen("\"bounded_steps\":false,", "", 1)
+        .replacen("\"reference_steps\":false,", "", 1);
+    assert!(old.contains("\"format_version\":1") && !old.contains("bounded_steps"));
+    // Loaded and written again, it is the current file byte for byte.
+    let (loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
+    assert_eq!(String::from_utf8(loaded.to_bytes(Encoding::Json).unwrap()).unwrap(), json);
+    let mut bin = valid(Encoding::Binary);
+    bin[8..12].copy_from_slice(&1u32.to_le_bytes());
+    let r = reason(&bin);
+    assert!(r.contains("binary format version 1") && r.contains("earlier lwl"), "{r}");
+}
+
 #[test]
 fn damaged_json_files_are_rejected() {
     let json = String::from_utf8(valid(Encoding::Json)).unwrap();
     for (from, to, expect) in [
         ("\"lwl-model\"", "\"lwl-modem\"", "magic"),
-        ("\"format_version\":1", "\"format_version\":2", "version"),
+        ("\"format_version\":2", "\"format_version\":3", "version"),
+        ("\"format_version\":2", "\"format_version\":0", "version"),
         ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"lwpq\"", "unknown algorithm"),
         ("\"w_gen\":0.2", "\"w_gen\":1.2", "w_gen"),
         ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\"]", "names"),

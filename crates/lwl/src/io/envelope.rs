@@ -1,6 +1,6 @@
 //! The envelope around every saved model, in its two encodings.
 //!
-//! JSON: one object `{"magic": "lwl-model", "format_version": 1, "algorithm": "...",
+//! JSON: one object `{"magic": "lwl-model", "format_version": 2, "algorithm": "...",
 //! "meta": {...}, "params": {...}, "state": {...}}`. Floats are written in their shortest
 //! round-tripping form and parsed exactly, so a JSON file is as lossless as the binary one.
 //!
@@ -28,8 +28,15 @@ use serde::{Deserialize, Serialize};
 pub const JSON_MAGIC: &str = "lwl-model";
 /// Magic of the binary encoding (its first 8 bytes).
 pub const BINARY_MAGIC: &[u8; 8] = b"LWLMODEL";
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this build writes.
+///
+/// Version 2 added parameters (`cv_folds` of LWR/LWPLS, `reference_steps` and
+/// `bounded_steps` of LWPR). JSON names its members, so a version-1 JSON file still loads
+/// (absent parameters take their defaults); the binary encoding is positional, so a
+/// version-1 binary file cannot be read and is refused with a message that says so.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest JSON format version this build reads.
+const OLDEST_JSON_VERSION: u32 = 1;
 const HEADER_LEN: usize = 24;
 
 /// A learner whose state can be saved in the envelope.
@@ -110,7 +117,13 @@ pub(crate) fn json_head(bytes: &[u8]) -> Result<JsonHead> {
     if head.magic != JSON_MAGIC {
         return Err(format(format!("magic is {:?}, expected {JSON_MAGIC:?}", head.magic)));
     }
-    check_version(head.format_version)?;
+    if !(OLDEST_JSON_VERSION..=FORMAT_VERSION).contains(&head.format_version) {
+        return Err(format(format!(
+            "format version {} is not supported (this build reads JSON versions \
+             {OLDEST_JSON_VERSION}-{FORMAT_VERSION})",
+            head.format_version
+        )));
+    }
     Ok(head)
 }
 
@@ -121,9 +134,15 @@ pub(crate) fn from_json<T: Persist>(bytes: &[u8]) -> Result<T> {
     T::from_parts(body.params, body.state, bytes.len())
 }
 
-fn check_version(v: u32) -> Result<()> {
+fn check_binary_version(v: u32) -> Result<()> {
     if v == FORMAT_VERSION {
         Ok(())
+    } else if v < FORMAT_VERSION {
+        Err(format(format!(
+            "binary format version {v} was written by an earlier lwl whose parameters are laid \
+             out differently; this build reads binary version {FORMAT_VERSION} (JSON files of \
+             version {v} still load: save the model as .json with the build that wrote it)"
+        )))
     } else {
         Err(format(format!(
             "format version {v} is not supported (this build reads version {FORMAT_VERSION})"
@@ -163,7 +182,7 @@ pub(crate) fn binary_head(bytes: &[u8]) -> Result<BinaryHead<'_>> {
     }
     let u32_at =
         |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
-    check_version(u32_at(8))?;
+    check_binary_version(u32_at(8))?;
     let mut len = [0u8; 8];
     len.copy_from_slice(&bytes[12..20]);
     let declared = u64::from_le_bytes(len);
