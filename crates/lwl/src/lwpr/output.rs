@@ -563,7 +563,7 @@ impl OutputModel {
 }
 
 /// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`), compiled
-/// for AVX2 and AVX as well, like [`blend_in`].
+/// for AVX-512, AVX2 and AVX as well, like [`blend_in`].
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 fn collect_active(
     out: &OutputModel,
