@@ -322,12 +322,7 @@ impl Field {
                 lanes::full_steps_meta(self, dx, &terms, &rule, buf);
             } else {
                 full_steps::<false>(self, dx, &terms, &rule, buf);
-                let m = self.metric.m_mut();
-                for k in 0..n {
-                    for l in k..n {
-                        m[k * n + l] -= buf.dq[k * n + l];
-                    }
-                }
+                apply_steps(self, &buf.dq);
             }
         }
         self.metric.refresh_d();
@@ -342,6 +337,18 @@ struct GradientTerms {
     dw_dq: f64,
     d2w_dq2: f64,
     pen_scale: f64,
+}
+
+/// `M_kl −= dq_kl` for the learned entries `k ≤ l` of a full `M` (the steps of
+/// [`full_steps`]).
+fn apply_steps(f: &mut Field, dq: &[f64]) {
+    let n = f.c.len();
+    let m = f.metric.m_mut();
+    for k in 0..n {
+        for l in k..n {
+            m[k * n + l] -= dq[k * n + l];
+        }
+    }
 }
 
 /// The steps of the learned entries `k ≤ l` of a full `M`, written to `buf.dq` (applied by

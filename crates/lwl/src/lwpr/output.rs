@@ -147,26 +147,14 @@ impl OutputModel {
     /// seen them: on inconsistent lengths they write what fits and never panic (the check
     /// then rejects the model).
     fn refresh_block(&mut self, k: usize) {
-        let n = self.n;
-        let (base, lane) = ((k / LANES) * n * LANES, k % LANES);
-        let src = self.centers.get(k * n..(k + 1) * n).unwrap_or(&[]);
-        let lanes = self.block_c[base..base + n * LANES].chunks_exact_mut(LANES);
-        for (l, &c) in lanes.zip(src) {
-            l[lane] = c;
-        }
+        write_lane(&mut self.block_c, &self.centers, self.n, k);
         self.refresh_block_d(k);
     }
 
     /// Copies field `k`'s diagonal metric into its lane of the blocked layout (the centre
     /// never changes).
     fn refresh_block_d(&mut self, k: usize) {
-        let n = self.n;
-        let (base, lane) = ((k / LANES) * n * LANES, k % LANES);
-        let src = self.diags.get(k * n..(k + 1) * n).unwrap_or(&[]);
-        let lanes = self.block_d[base..base + n * LANES].chunks_exact_mut(LANES);
-        for (l, &d) in lanes.zip(src) {
-            l[lane] = d;
-        }
+        write_lane(&mut self.block_d, &self.diags, self.n, k);
     }
 
     /// Recomputes the linear form of field `k`.
@@ -509,6 +497,16 @@ impl OutputModel {
             *hint = if keep > victim { keep - 1 } else { keep };
         }
         (if sw > 0.0 { swy / sw } else { 0.0 }, confined)
+    }
+}
+
+/// Copies row `k` of the row-major `rows` (`n` per field) into lane `k` of the blocked
+/// layout `blocks`; a short row (unchecked deserialised data) writes what it has.
+fn write_lane(blocks: &mut [f64], rows: &[f64], n: usize, k: usize) {
+    let (base, lane) = ((k / LANES) * n * LANES, k % LANES);
+    let src = rows.get(k * n..(k + 1) * n).unwrap_or(&[]);
+    for (l, &v) in blocks[base..base + n * LANES].chunks_exact_mut(LANES).zip(src) {
+        l[lane] = v;
     }
 }
 

@@ -87,12 +87,7 @@ fn full_steps_with(
     let n = f.c.len();
     if kernel == Kernel::Scalar {
         super::full_steps::<true>(f, dx, t, rule, buf);
-        let m = f.metric.m_mut();
-        for k in 0..n {
-            for l in k..n {
-                m[k * n + l] -= buf.dq[k * n + l];
-            }
-        }
+        super::apply_steps(f, &buf.dq);
         return;
     }
     #[cfg(target_arch = "x86_64")]
