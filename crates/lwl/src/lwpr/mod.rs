@@ -1,5 +1,6 @@
 //! Locally Weighted Projection Regression (Humanoids paper Tables 2-3, LWPR paper §3).
 
+mod blocks;
 pub(crate) mod check;
 mod cursor;
 mod field;

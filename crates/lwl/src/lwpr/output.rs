@@ -1,6 +1,7 @@
 //! The receptive fields of one output dimension, with contiguous copies of their centres
 //! and diagonal metrics so that finding the active fields is one tight pass over memory.
 
+use super::blocks::{LANES, block_quads, block_quads2, dot8};
 use super::field::Field;
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
@@ -41,9 +42,6 @@ pub struct OutputModel {
 
 /// Neighbours of an inactive hint tried as the anchor before falling back to the full scan.
 const ANCHOR_TRIES: usize = 8;
-
-/// Fields per block of the blocked screening layout.
-const LANES: usize = 8;
 
 /// Input dimension from which the exhaustive diagonal screening runs over blocks of fields
 /// (below it the per-field loops are fully unrolled, see `scan_fixed`).
@@ -135,7 +133,7 @@ impl OutputModel {
                 self.block_d.resize(len, 0.0);
             }
             self.refresh_block(k);
-            self.lin.resize(self.lin.len() + 2 * self.n + 1, 0.0);
+            self.lin.resize(self.lin.len() + self.n + 1, 0.0);
             self.refresh_lin(k);
         }
         self.nb.on_push(self.n, &self.centers, &self.diags);
@@ -157,26 +155,23 @@ impl OutputModel {
         write_lane(&mut self.block_d, &self.diags, self.n, k);
     }
 
-    /// Recomputes the linear form of field `k`.
+    /// Recomputes the linear form `[a, b]` of field `k`: `b` its slope, `a = β_0 − b·x_0`.
     fn refresh_lin(&mut self, k: usize) {
         let n = self.n;
         let f = &self.fields[k];
-        let lin = &mut self.lin[k * (2 * n + 1)..(k + 1) * (2 * n + 1)];
-        let (beta0, rest) = lin.split_first_mut().expect("stride ≥ 1");
-        let (x0, b) = rest.split_at_mut(n);
-        *beta0 = f.beta0;
-        if let Some(src) = f.x0.get(..n) {
-            x0.copy_from_slice(src);
-        }
+        let lin = &mut self.lin[k * (n + 1)..(k + 1) * (n + 1)];
+        let (a, b) = lin.split_first_mut().expect("stride ≥ 1");
         f.local_slope(f.n_used(), b);
+        *a = f.beta0 - f.x0.get(..n).map_or(0.0, |x0| dot8(b, x0));
     }
 
     /// The local model of field `k` at normalised `x` (`z`: scratch of length `n`), the one
     /// definition of a field's prediction in `predict`, `predict_with` and
     /// `predict_detailed` (so that they agree bit for bit): above [`BLOCKED_FROM`] inputs
-    /// the cached `β_0 + b·(x − x_0)` with four partial sums (a short dependency chain),
-    /// else the projections themselves, which cost less than keeping `b` current on every
-    /// update.
+    /// the cached `a + b·x` (`a = β_0 − b·x_0`: half the bytes of `β_0 + b·(x − x_0)` and no
+    /// subtraction; in normalised units the rounding of the folded constant, `ε·|b·x_0|`,
+    /// is far below the model's error), else the projections themselves, which cost less
+    /// than keeping `b` current on every update.
     #[inline(always)]
     pub(crate) fn local_value(&self, k: usize, x: &[f64], z: &mut [f64]) -> f64 {
         let n = self.n;
@@ -184,21 +179,8 @@ impl OutputModel {
             let f = &self.fields[k];
             return f.predict_local(x, f.n_used(), z, |_, _| {});
         }
-        let lin = &self.lin[k * (2 * n + 1)..(k + 1) * (2 * n + 1)];
-        let (x0, b) = lin[1..].split_at(n);
-        let x = &x[..n];
-        let mut acc = [0.0f64; 4];
-        let (xc, x0c, bc) = (x.chunks_exact(4), x0.chunks_exact(4), b.chunks_exact(4));
-        let (xr, x0r, br) = (xc.remainder(), x0c.remainder(), bc.remainder());
-        for ((xa, x0a), ba) in xc.zip(x0c).zip(bc) {
-            for j in 0..4 {
-                acc[j] += ba[j] * (xa[j] - x0a[j]);
-            }
-        }
-        for j in 0..xr.len() {
-            acc[j] += br[j] * (xr[j] - x0r[j]);
-        }
-        lin[0] + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+        let lin = &self.lin[k * (n + 1)..(k + 1) * (n + 1)];
+        lin[0] + dot8(&lin[1..], x)
     }
 
     /// `b = dy/dx` of field `k`'s local model (normalised units) into `slope`: the cached
@@ -209,7 +191,7 @@ impl OutputModel {
             let f = &self.fields[k];
             f.local_slope(f.n_used(), slope);
         } else {
-            slope[..n].copy_from_slice(&self.lin[k * (2 * n + 1) + 1 + n..(k + 1) * (2 * n + 1)]);
+            slope[..n].copy_from_slice(&self.lin[k * (n + 1) + 1..(k + 1) * (n + 1)]);
         }
     }
 
@@ -220,7 +202,7 @@ impl OutputModel {
         self.diags.drain(k * n..(k + 1) * n);
         self.trusted.remove(k);
         if n >= BLOCKED_FROM {
-            self.lin.drain(k * (2 * n + 1)..(k + 1) * (2 * n + 1));
+            self.lin.drain(k * (n + 1)..(k + 1) * (n + 1));
             // Every later field moves down one lane (pruning is rare; this is O(fields · n)).
             let len = self.fields.len().div_ceil(LANES) * n * LANES;
             self.block_c.truncate(len);
@@ -284,6 +266,11 @@ impl OutputModel {
         hint: usize,
         mut visit: impl FnMut(usize, f64),
     ) -> bool {
+        if diag && self.n >= BLOCKED_FROM {
+            let (blocks, confined) = self.hinted_blocks(x, q_lim, hint);
+            self.scan_blocks(blocks, x, q_lim, visit);
+            return confined;
+        }
         let Some(v) = self.anchor(diag, x, q_lim, hint) else {
             self.scan(diag, x, q_lim, dx, visit);
             return false;
@@ -293,31 +280,6 @@ impl OutputModel {
         if 2 * self.nb.list(v).len() >= self.fields.len() {
             self.scan(diag, x, q_lim, dx, visit);
             return false;
-        }
-        if self.n >= BLOCKED_FROM {
-            // Blocked layout: scan every block holding the anchor or a neighbour, visiting
-            // all its active lanes — by completeness they are all in the neighbourhood, so
-            // this is the neighbourhood's active set, in ascending order, with the `q` of
-            // the exhaustive scan.
-            let nf = self.fields.len();
-            // `last`: the last block scanned (`None` before the first); `v`'s own block is
-            // merged in where it belongs in ascending order.
-            let (vb, mut last) = (v / LANES, None::<usize>);
-            for &j in self.nb.list(v) {
-                let b = j as usize / LANES;
-                if last.is_none_or(|l| l < vb) && vb < b {
-                    self.scan_block(vb, x, q_lim, nf, &mut visit);
-                    last = Some(vb);
-                }
-                if last != Some(b) {
-                    self.scan_block(b, x, q_lim, nf, &mut visit);
-                    last = Some(b);
-                }
-            }
-            if last.is_none_or(|l| l < vb) {
-                self.scan_block(vb, x, q_lim, nf, &mut visit);
-            }
-            return true;
         }
         let mut check = |k: usize| {
             let q = self.quad_at(k, x, q_lim);
@@ -340,23 +302,67 @@ impl OutputModel {
         true
     }
 
-    /// Visits the active lanes of block `b` of the blocked layout.
+    /// The blocks of the blocked layout (diagonal metrics, `n ≥ BLOCKED_FROM`) a search
+    /// from `hint` visits, in ascending order, and whether they are confined to a
+    /// neighbourhood: every block holding the anchor or a neighbour of it — by completeness
+    /// all active lanes of those blocks are in the neighbourhood, so visiting every active
+    /// lane gives the neighbourhood's active set with the `q` of the exhaustive scan — or,
+    /// without an anchor or for a neighbourhood of half the fields or more (scanned faster
+    /// exhaustively: contiguous memory, no indirection), all blocks.
     #[inline(always)]
-    fn scan_block(
+    fn hinted_blocks(&self, x: &[f64], q_lim: f64, hint: usize) -> (BlockSeq<'_>, bool) {
+        let all = BlockSeq::All(0..self.fields.len().div_ceil(LANES));
+        match self.anchor(true, x, q_lim, hint) {
+            Some(v) if 2 * self.nb.list(v).len() < self.fields.len() => (
+                BlockSeq::Near {
+                    list: self.nb.list(v).iter(),
+                    vb: v / LANES,
+                    last: None,
+                    pending: None,
+                },
+                true,
+            ),
+            _ => (all, false),
+        }
+    }
+
+    /// Visits the active lanes of `blocks` in order (two blocks per kernel call).
+    #[inline(always)]
+    fn scan_blocks(
         &self,
-        b: usize,
+        mut blocks: BlockSeq<'_>,
         x: &[f64],
         q_lim: f64,
-        nf: usize,
-        visit: &mut impl FnMut(usize, f64),
+        mut visit: impl FnMut(usize, f64),
     ) {
         let stride = self.n * LANES;
-        let (cb, db) = (
-            &self.block_c[b * stride..(b + 1) * stride],
-            &self.block_d[b * stride..(b + 1) * stride],
-        );
-        let q = block_quads(self.n, x, cb, db, q_lim);
-        visit_lanes(b, &q, nf, q_lim, visit);
+        let slices = |b: usize| {
+            (
+                &self.block_c[b * stride..(b + 1) * stride],
+                &self.block_d[b * stride..(b + 1) * stride],
+            )
+        };
+        let nf = self.fields.len();
+        let mut lanes = |b: usize, (q, m): ([f64; LANES], u32)| {
+            // Padding lanes (`k ≥ nf`) are never visited.
+            let mut m = m & ((1u32 << nf.saturating_sub(b * LANES).min(LANES)) - 1);
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                visit(b * LANES + l, q[l]);
+            }
+        };
+        let x = &x[..self.n];
+        while let Some(b0) = blocks.next() {
+            if let Some(b1) = blocks.next() {
+                let [r0, r1] = block_quads2(x, slices(b0), slices(b1), q_lim);
+                lanes(b0, r0);
+                lanes(b1, r1);
+            } else {
+                let (c, d) = slices(b0);
+                lanes(b0, block_quads(x, c, d, q_lim));
+            }
+        }
     }
 
     /// Calls `visit(k, q)` for every field `k` whose squared distance `q` to normalised `x`
@@ -371,8 +377,7 @@ impl OutputModel {
         visit: impl FnMut(usize, f64),
     ) {
         if diag && self.n >= BLOCKED_FROM {
-            let nf = self.fields.len();
-            scan_blocks(self.n, x, &self.block_c, &self.block_d, nf, q_lim, visit);
+            self.scan_blocks(BlockSeq::All(0..self.fields.len().div_ceil(LANES)), x, q_lim, visit);
         } else if diag {
             scan_diagonal(self.n, x, &self.centers, &self.diags, q_lim, visit);
         } else {
@@ -522,13 +527,38 @@ fn blend_in(
     hint: &mut usize,
 ) -> (f64, f64, bool) {
     let q_lim = p.kernel.q_limit(p.cutoff);
-    let (mut sw, mut swy) = (0.0, 0.0);
-    let (mut best_q, mut best_k) = (f64::INFINITY, *hint);
+    let mut acc = Blend { sw: 0.0, swy: 0.0, best_q: f64::INFINITY, best_k: *hint };
     // `z` holds two working vectors; the second is the distance scratch of full metrics.
     let (zs, dxs) = z.split_at_mut(out.n);
-    let confined = out.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| {
-        if q < best_q {
-            (best_q, best_k) = (q, k);
+    let confined =
+        out.scan_hinted(p.diag_only, xn, q_lim, dxs, *hint, |k, q| acc.add(out, p, k, q, xn, zs));
+    *hint = acc.best_k;
+    (acc.sw, acc.swy, confined)
+}
+
+/// The running blend of [`blend_in`]: `Σ w`, `Σ w y` over the trustworthy fields above the
+/// cutoff, and the most activated field seen.
+struct Blend {
+    sw: f64,
+    swy: f64,
+    best_q: f64,
+    best_k: usize,
+}
+
+impl Blend {
+    /// Adds field `k` at squared distance `q` from `xn`.
+    #[inline(always)]
+    fn add(
+        &mut self,
+        out: &OutputModel,
+        p: &LwprParams,
+        k: usize,
+        q: f64,
+        xn: &[f64],
+        z: &mut [f64],
+    ) {
+        if q < self.best_q {
+            (self.best_q, self.best_k) = (q, k);
         }
         if !out.trusted[k] {
             return;
@@ -537,11 +567,9 @@ fn blend_in(
         if w <= p.cutoff {
             return;
         }
-        sw += w;
-        swy += w * out.local_value(k, xn, zs);
-    });
-    *hint = best_k;
-    (sw, swy, confined)
+        self.sw += w;
+        self.swy += w * out.local_value(k, xn, z);
+    }
 }
 
 #[cfg(test)]
@@ -636,68 +664,44 @@ fn scan_any(
     }
 }
 
-/// The exhaustive diagonal screening over the blocked layout, block by block.
-#[inline(always)]
-fn scan_blocks(
-    n: usize,
-    x: &[f64],
-    block_c: &[f64],
-    block_d: &[f64],
-    n_fields: usize,
-    q_lim: f64,
-    mut visit: impl FnMut(usize, f64),
-) {
-    let stride = n * LANES;
-    for (b, (cb, db)) in block_c.chunks_exact(stride).zip(block_d.chunks_exact(stride)).enumerate()
-    {
-        let q = block_quads(n, x, cb, db, q_lim);
-        visit_lanes(b, &q, n_fields, q_lim, &mut visit);
-    }
+/// The blocks a blocked scan visits, in ascending order (see `OutputModel::hinted_blocks`).
+enum BlockSeq<'a> {
+    /// Every block.
+    All(std::ops::Range<usize>),
+    /// The blocks of the neighbours in `list` (ascending field indices) and of the anchor's
+    /// block `vb`, merged in where it belongs; `last`: the block yielded last, `pending`: a
+    /// neighbour's block held back while `vb` went first.
+    Near { list: std::slice::Iter<'a, u32>, vb: usize, last: Option<usize>, pending: Option<usize> },
 }
 
-/// `q` of the `LANES` fields of one block (`cb`, `db`: its slices of the blocked layout),
-/// each lane summing `d_i (x_i − c_i)²` in dimension order exactly as [`diag_quad`] does (so
-/// a `q` below `q_lim` is bit for bit the one `quad_at` computes); the block is abandoned
-/// once every lane has reached `q_lim` after a multiple of 8 dimensions.
-#[inline(always)]
-fn block_quads(n: usize, x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> [f64; LANES] {
-    let x = &x[..n];
-    let mut q = [0.0f64; LANES];
-    let mut i = 0;
-    while i < n {
-        let end = (i + 8).min(n);
-        let lanes = cb[i * LANES..end * LANES].chunks_exact(LANES);
-        let dl = db[i * LANES..end * LANES].chunks_exact(LANES);
-        for ((&xt, c), d) in x[i..end].iter().zip(lanes).zip(dl) {
-            let (c, d): (&[f64; LANES], &[f64; LANES]) =
-                (c.try_into().expect("lanes"), d.try_into().expect("lanes"));
-            for l in 0..LANES {
-                let u = xt - c[l];
-                q[l] += d[l] * u * u;
+impl Iterator for BlockSeq<'_> {
+    type Item = usize;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        let (list, vb, last, pending) = match self {
+            BlockSeq::All(r) => return r.next(),
+            BlockSeq::Near { list, vb, last, pending } => (list, *vb, last, pending),
+        };
+        loop {
+            let before_vb = last.is_none_or(|l| l < vb);
+            let Some(b) = pending.take().or_else(|| list.next().map(|&j| j as usize / LANES))
+            else {
+                // The anchor's block comes last if no neighbour lies beyond it.
+                return before_vb.then(|| {
+                    *last = Some(vb);
+                    vb
+                });
+            };
+            if before_vb && vb < b {
+                *pending = Some(b);
+                *last = Some(vb);
+                return Some(vb);
             }
-        }
-        i = end;
-        if q.iter().all(|&v| v >= q_lim) {
-            break;
-        }
-    }
-    q
-}
-
-/// Visits the lanes of block `b` below `q_lim`, in lane order; padding lanes (`k ≥ n_fields`)
-/// never.
-#[inline(always)]
-fn visit_lanes(
-    b: usize,
-    q: &[f64; LANES],
-    n_fields: usize,
-    q_lim: f64,
-    visit: &mut impl FnMut(usize, f64),
-) {
-    for (l, &ql) in q.iter().enumerate() {
-        let k = b * LANES + l;
-        if ql < q_lim && k < n_fields {
-            visit(k, ql);
+            if *last != Some(b) {
+                *last = Some(b);
+                return Some(b);
+            }
         }
     }
 }

@@ -1,0 +1,492 @@
+//! The two inner loops of a lookup above 6 inputs, in hand-written AVX-512 and AVX kernels:
+//! the squared distances of the 8 fields of a block of the blocked layout, and the dot
+//! product of a field's cached linear form.
+//!
+//! Each kernel performs the IEEE operations of its scalar definition in the same order per
+//! lane (no fused multiply-adds), so every CPU gets the same bits
+//! (`tests::kernels_match_the_scalar_definitions_bit_for_bit`). Hand-written rather than
+//! left to the auto-vectoriser because the compiled code depended on the caller: the same
+//! loops ran vectorised inside one caller and half scalar inside another, and a closure
+//! holding them was compiled for the baseline target only.
+
+#![allow(unsafe_code)]
+
+/// Fields per block of the blocked layout (one AVX-512 register of `f64`).
+pub(crate) const LANES: usize = 8;
+
+/// The kernels a CPU can run, fastest first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kernel {
+    Avx512,
+    Avx,
+    Scalar,
+}
+
+impl Kernel {
+    /// The fastest kernel on this CPU (`std` caches the detection).
+    #[inline(always)]
+    fn best() -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Kernel::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx") {
+                return Kernel::Avx;
+            }
+        }
+        Kernel::Scalar
+    }
+
+    /// `self` if the CPU runs it, else the scalar definition (a no-op for `best()`'s pick:
+    /// this keeps the `unsafe` calls sound for any `Kernel` value).
+    #[inline(always)]
+    fn checked(self) -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let ok = match self {
+                Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+                Kernel::Avx => std::arch::is_x86_feature_detected!("avx"),
+                Kernel::Scalar => true,
+            };
+            if ok {
+                return self;
+            }
+        }
+        Kernel::Scalar
+    }
+
+    /// Every kernel this CPU runs.
+    #[cfg(test)]
+    fn available() -> Vec<Kernel> {
+        [Kernel::Avx512, Kernel::Avx, Kernel::Scalar]
+            .into_iter()
+            .filter(|k| k.checked() == *k)
+            .collect()
+    }
+}
+
+/// `q` of the 8 fields of one block (`cb`, `db`: its `n × 8` centres and diagonal metrics,
+/// dimension by dimension) at `x`, and the mask of the lanes below `q_lim`: each lane sums
+/// `d_i (x_i − c_i)²` in dimension order, `q + (d·u)·u`. The block is abandoned once every
+/// lane has reached `q_lim` after a multiple of 4 dimensions (the partial sums only grow),
+/// so a lane below `q_lim` holds the full sum, bit for bit that of a per-field loop.
+#[inline]
+pub(crate) fn block_quads(x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> ([f64; LANES], u32) {
+    block_quads_with(Kernel::best(), x, cb, db, q_lim)
+}
+
+/// [`block_quads`] with `kernel`, which the CPU must support (else the scalar definition).
+#[inline(always)]
+fn block_quads_with(
+    kernel: Kernel,
+    x: &[f64],
+    cb: &[f64],
+    db: &[f64],
+    q_lim: f64,
+) -> ([f64; LANES], u32) {
+    let kernel = kernel.checked();
+    let n = x.len().min(cb.len() / LANES).min(db.len() / LANES);
+    let (x, cb, db) = (&x[..n], &cb[..n * LANES], &db[..n * LANES]);
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        Kernel::Avx512 => unsafe { x86::block_quads_avx512(x, cb, db, q_lim) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); lengths trimmed above.
+        Kernel::Avx => unsafe { x86::block_quads_avx(x, cb, db, q_lim) },
+        _ => block_quads_scalar(x, cb, db, q_lim),
+    }
+}
+
+/// [`block_quads`] of two blocks at once (`b0`, `b1`: their `(centres, metrics)`), each with
+/// the bits it has alone: two independent chains of additions keep the vector units busy
+/// where one block's chain (an addition per dimension) would wait on its own latency.
+#[inline]
+pub(crate) fn block_quads2(
+    x: &[f64],
+    b0: (&[f64], &[f64]),
+    b1: (&[f64], &[f64]),
+    q_lim: f64,
+) -> [([f64; LANES], u32); 2] {
+    block_quads2_with(Kernel::best(), x, b0, b1, q_lim)
+}
+
+/// [`block_quads2`] with `kernel` (see [`block_quads_with`]).
+#[inline(always)]
+fn block_quads2_with(
+    kernel: Kernel,
+    x: &[f64],
+    b0: (&[f64], &[f64]),
+    b1: (&[f64], &[f64]),
+    q_lim: f64,
+) -> [([f64; LANES], u32); 2] {
+    let kernel = kernel.checked();
+    let n = x.len().min(b0.0.len() / LANES).min(b0.1.len() / LANES);
+    let n = n.min(b1.0.len() / LANES).min(b1.1.len() / LANES);
+    let x = &x[..n];
+    let (b0, b1) =
+        ((&b0.0[..n * LANES], &b0.1[..n * LANES]), (&b1.0[..n * LANES], &b1.1[..n * LANES]));
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        Kernel::Avx512 => unsafe { x86::block_quads2_avx512(x, b0, b1, q_lim) },
+        _ => [
+            block_quads_with(kernel, x, b0.0, b0.1, q_lim),
+            block_quads_with(kernel, x, b1.0, b1.1, q_lim),
+        ],
+    }
+}
+
+/// The definition [`block_quads`]' kernels follow.
+fn block_quads_scalar(x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> ([f64; LANES], u32) {
+    let mut q = [0.0f64; LANES];
+    for (i, ((&xt, c), d)) in
+        x.iter().zip(cb.chunks_exact(LANES)).zip(db.chunks_exact(LANES)).enumerate()
+    {
+        for l in 0..LANES {
+            let u = xt - c[l];
+            q[l] += d[l] * u * u;
+        }
+        if (i + 1) % 4 == 0 && q.iter().all(|&v| v >= q_lim) {
+            break;
+        }
+    }
+    let mut m = 0u32;
+    for (l, &ql) in q.iter().enumerate() {
+        m |= u32::from(ql < q_lim) << l;
+    }
+    (q, m)
+}
+
+/// `a·b` over the shorter length with eight partial sums `s_j += a_i b_i` (`i ≡ j mod 8`)
+/// reduced as `((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))`.
+#[inline]
+pub(crate) fn dot8(a: &[f64], b: &[f64]) -> f64 {
+    dot8_with(Kernel::best(), a, b)
+}
+
+/// [`dot8`] with `kernel` (see [`block_quads_with`]).
+#[inline(always)]
+fn dot8_with(kernel: Kernel, a: &[f64], b: &[f64]) -> f64 {
+    let kernel = kernel.checked();
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); equal lengths.
+        Kernel::Avx512 => unsafe { x86::dot8_avx512(a, b) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); equal lengths.
+        Kernel::Avx => unsafe { x86::dot8_avx(a, b) },
+        _ => reduce8(&dot8_partials(a, b)),
+    }
+}
+
+/// The eight partial sums of [`dot8`].
+fn dot8_partials(a: &[f64], b: &[f64]) -> [f64; 8] {
+    let mut acc = [0.0f64; 8];
+    for (i, (&ai, &bi)) in a.iter().zip(b).enumerate() {
+        acc[i % 8] += ai * bi;
+    }
+    acc
+}
+
+#[inline(always)]
+fn reduce8(s: &[f64; 8]) -> f64 {
+    ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{LANES, reduce8};
+    use std::arch::x86_64::*;
+
+    /// [`super::block_quads_scalar`], one register per block.
+    ///
+    /// # Safety
+    /// The CPU supports AVX-512F; `cb.len() == db.len() == 8 · x.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn block_quads_avx512(
+        x: &[f64],
+        cb: &[f64],
+        db: &[f64],
+        q_lim: f64,
+    ) -> ([f64; LANES], u32) {
+        let lim = _mm512_set1_pd(q_lim);
+        let mut q = _mm512_setzero_pd();
+        for (i, &xt) in x.iter().enumerate() {
+            // SAFETY: `8 i + 8 ≤ cb.len() = db.len()` (caller's contract).
+            let (c, d) = unsafe {
+                (
+                    _mm512_loadu_pd(cb.as_ptr().add(i * LANES)),
+                    _mm512_loadu_pd(db.as_ptr().add(i * LANES)),
+                )
+            };
+            let u = _mm512_sub_pd(_mm512_set1_pd(xt), c);
+            q = _mm512_add_pd(q, _mm512_mul_pd(_mm512_mul_pd(d, u), u));
+            if (i + 1) % 4 == 0 && _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim) == 0 {
+                // `!(v < lim)` for every lane: `v ≥ lim` (the sums are never NaN for
+                // finite inputs; a NaN lane is not below `q_lim` either way).
+                break;
+            }
+        }
+        let m = u32::from(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim));
+        let mut out = [0.0f64; LANES];
+        // SAFETY: `out` holds 8 `f64`.
+        unsafe { _mm512_storeu_pd(out.as_mut_ptr(), q) };
+        (out, m)
+    }
+
+    /// Two blocks of [`block_quads_avx512`] in one loop, abandoned once both are done (a
+    /// block that is done keeps growing past `q_lim`, which changes nothing).
+    ///
+    /// # Safety
+    /// The CPU supports AVX-512F; every slice of `b0`, `b1` has length `8 · x.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn block_quads2_avx512(
+        x: &[f64],
+        b0: (&[f64], &[f64]),
+        b1: (&[f64], &[f64]),
+        q_lim: f64,
+    ) -> [([f64; LANES], u32); 2] {
+        let lim = _mm512_set1_pd(q_lim);
+        let (mut q0, mut q1) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+        for (i, &xt) in x.iter().enumerate() {
+            let p = i * LANES;
+            // SAFETY: `p + 8 ≤` every slice's length (caller's contract).
+            let (c0, d0, c1, d1) = unsafe {
+                (
+                    _mm512_loadu_pd(b0.0.as_ptr().add(p)),
+                    _mm512_loadu_pd(b0.1.as_ptr().add(p)),
+                    _mm512_loadu_pd(b1.0.as_ptr().add(p)),
+                    _mm512_loadu_pd(b1.1.as_ptr().add(p)),
+                )
+            };
+            let xv = _mm512_set1_pd(xt);
+            let (u0, u1) = (_mm512_sub_pd(xv, c0), _mm512_sub_pd(xv, c1));
+            q0 = _mm512_add_pd(q0, _mm512_mul_pd(_mm512_mul_pd(d0, u0), u0));
+            q1 = _mm512_add_pd(q1, _mm512_mul_pd(_mm512_mul_pd(d1, u1), u1));
+            if (i + 1) % 4 == 0
+                && (_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q0, lim)
+                    | _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q1, lim))
+                    == 0
+            {
+                break;
+            }
+        }
+        let out = |q: __m512d| {
+            let mut v = [0.0f64; LANES];
+            // SAFETY: `v` holds 8 `f64`.
+            unsafe { _mm512_storeu_pd(v.as_mut_ptr(), q) };
+            (v, u32::from(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim)))
+        };
+        [out(q0), out(q1)]
+    }
+
+    /// [`super::block_quads_scalar`], two registers per block.
+    ///
+    /// # Safety
+    /// The CPU supports AVX; `cb.len() == db.len() == 8 · x.len()`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn block_quads_avx(
+        x: &[f64],
+        cb: &[f64],
+        db: &[f64],
+        q_lim: f64,
+    ) -> ([f64; LANES], u32) {
+        let lim = _mm256_set1_pd(q_lim);
+        let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let below = |lo: __m256d, hi: __m256d| {
+            (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(lo, lim))
+                | (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(hi, lim)) << 4))
+                as u32
+        };
+        for (i, &xt) in x.iter().enumerate() {
+            let p = i * LANES;
+            // SAFETY: `p + 8 ≤ cb.len() = db.len()` (caller's contract).
+            let (c0, c1, d0, d1) = unsafe {
+                (
+                    _mm256_loadu_pd(cb.as_ptr().add(p)),
+                    _mm256_loadu_pd(cb.as_ptr().add(p + 4)),
+                    _mm256_loadu_pd(db.as_ptr().add(p)),
+                    _mm256_loadu_pd(db.as_ptr().add(p + 4)),
+                )
+            };
+            let xv = _mm256_set1_pd(xt);
+            let (u0, u1) = (_mm256_sub_pd(xv, c0), _mm256_sub_pd(xv, c1));
+            lo = _mm256_add_pd(lo, _mm256_mul_pd(_mm256_mul_pd(d0, u0), u0));
+            hi = _mm256_add_pd(hi, _mm256_mul_pd(_mm256_mul_pd(d1, u1), u1));
+            if (i + 1) % 4 == 0 && below(lo, hi) == 0 {
+                break;
+            }
+        }
+        let m = below(lo, hi);
+        let mut out = [0.0f64; LANES];
+        // SAFETY: `out` holds 8 `f64`.
+        unsafe {
+            _mm256_storeu_pd(out.as_mut_ptr(), lo);
+            _mm256_storeu_pd(out.as_mut_ptr().add(4), hi);
+        }
+        (out, m)
+    }
+
+    /// [`super::dot8`]: one register of partial sums; the tail is a masked add, so lanes
+    /// past the end keep their sums exactly.
+    ///
+    /// # Safety
+    /// The CPU supports AVX-512F; `a.len() == b.len()`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn dot8_avx512(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len();
+        let mut acc = _mm512_setzero_pd();
+        let mut i = 0;
+        while i + 8 <= n {
+            // SAFETY: `i + 8 ≤ n` for both slices.
+            let (va, vb) =
+                unsafe { (_mm512_loadu_pd(a.as_ptr().add(i)), _mm512_loadu_pd(b.as_ptr().add(i))) };
+            acc = _mm512_add_pd(acc, _mm512_mul_pd(va, vb));
+            i += 8;
+        }
+        if i < n {
+            let k: __mmask8 = (1u8 << (n - i)) - 1;
+            // SAFETY: masked loads read only the `n − i` elements left.
+            let (va, vb) = unsafe {
+                (
+                    _mm512_maskz_loadu_pd(k, a.as_ptr().add(i)),
+                    _mm512_maskz_loadu_pd(k, b.as_ptr().add(i)),
+                )
+            };
+            acc = _mm512_mask_add_pd(acc, k, acc, _mm512_mul_pd(va, vb));
+        }
+        let mut s = [0.0f64; 8];
+        // SAFETY: `s` holds 8 `f64`.
+        unsafe { _mm512_storeu_pd(s.as_mut_ptr(), acc) };
+        reduce8(&s)
+    }
+
+    /// [`super::dot8`] in two registers (lanes 0-3 and 4-7); the tail blends the new sums in
+    /// only where elements remain.
+    ///
+    /// # Safety
+    /// The CPU supports AVX; `a.len() == b.len()`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn dot8_avx(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len();
+        let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut i = 0;
+        while i + 8 <= n {
+            // SAFETY: `i + 8 ≤ n` for both slices.
+            let (a0, a1, b0, b1) = unsafe {
+                (
+                    _mm256_loadu_pd(a.as_ptr().add(i)),
+                    _mm256_loadu_pd(a.as_ptr().add(i + 4)),
+                    _mm256_loadu_pd(b.as_ptr().add(i)),
+                    _mm256_loadu_pd(b.as_ptr().add(i + 4)),
+                )
+            };
+            lo = _mm256_add_pd(lo, _mm256_mul_pd(a0, b0));
+            hi = _mm256_add_pd(hi, _mm256_mul_pd(a1, b1));
+            i += 8;
+        }
+        let mut s = [0.0f64; 8];
+        // SAFETY: `s` holds 8 `f64`.
+        unsafe {
+            _mm256_storeu_pd(s.as_mut_ptr(), lo);
+            _mm256_storeu_pd(s.as_mut_ptr().add(4), hi);
+        }
+        for (j, (&aj, &bj)) in a[i..].iter().zip(&b[i..]).enumerate() {
+            s[j] += aj * bj;
+        }
+        reduce8(&s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rnd(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    /// The full sum of lane `l` in dimension order: the definition of `q`.
+    fn lane_sum(x: &[f64], cb: &[f64], db: &[f64], l: usize) -> f64 {
+        let mut q = 0.0;
+        for i in 0..x.len() {
+            let u = x[i] - cb[i * LANES + l];
+            q += db[i * LANES + l] * u * u;
+        }
+        q
+    }
+
+    /// Every kernel this CPU runs (AVX-512, AVX, scalar) returns the definition's bits:
+    /// the mask of the lanes below the limit and their full sums, alone and in pairs, for
+    /// 1-40 dimensions with limits that cut blocks off at every exit point; and dot products
+    /// of every length 0-40 (tails of every size), the same bits for every kernel.
+    #[test]
+    fn kernels_match_the_scalar_definitions_bit_for_bit() {
+        let kernels = Kernel::available();
+        let mut s = 11u64;
+        let (mut cut, mut kept) = (0, 0);
+        for n in 1..=40usize {
+            for trial in 0..50 {
+                let x: Vec<f64> = (0..n).map(|_| 2.0 * rnd(&mut s)).collect();
+                let block = |s: &mut u64, shift: f64| {
+                    let cb: Vec<f64> = (0..n * LANES).map(|_| rnd(s) + shift).collect();
+                    // Some lanes with zero metric (as padding lanes have) and a spread of widths.
+                    let db: Vec<f64> = (0..n * LANES)
+                        .map(|i| {
+                            if i % LANES == 7 && trial % 3 == 0 {
+                                0.0
+                            } else {
+                                10.0 * (rnd(s) + 1.0)
+                            }
+                        })
+                        .collect();
+                    (cb, db)
+                };
+                let (b0, b1) = (block(&mut s, 0.0), block(&mut s, 0.3));
+                let q_lim = [0.5, 2.0, 8.0, 13.8, 40.0, f64::INFINITY][trial % 6];
+                for &k in &kernels {
+                    let alone = block_quads_with(k, &x, &b0.0, &b0.1, q_lim);
+                    let pair = block_quads2_with(k, &x, (&b0.0, &b0.1), (&b1.0, &b1.1), q_lim);
+                    for ((q, m), b) in [(alone, &b0), (pair[0], &b0), (pair[1], &b1)] {
+                        for l in 0..LANES {
+                            let full = lane_sum(&x, &b.0, &b.1, l);
+                            assert_eq!(m & (1 << l) != 0, full < q_lim, "{k:?} n {n} lane {l}");
+                            if full < q_lim {
+                                assert_eq!(q[l].to_bits(), full.to_bits(), "{k:?} n {n} lane {l}");
+                                kept += 1;
+                            } else {
+                                cut += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(cut > 1000 && kept > 1000, "{cut} {kept}");
+        for n in 0..=40usize {
+            let a: Vec<f64> = (0..n).map(|_| rnd(&mut s)).collect();
+            let b: Vec<f64> = (0..n).map(|_| 3.0 * rnd(&mut s)).collect();
+            let want = reduce8(&dot8_partials(&a, &b));
+            for &k in &kernels {
+                assert_eq!(dot8_with(k, &a, &b).to_bits(), want.to_bits(), "{k:?} dot n {n}");
+            }
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert!((want - plain).abs() <= 1e-14 * (1.0 + plain.abs()));
+        }
+    }
+
+    /// The CPU picks a vector kernel where it has one (so the test above compares one).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn a_vector_kernel_is_used_where_the_cpu_has_one() {
+        if std::arch::is_x86_feature_detected!("avx") {
+            assert_ne!(Kernel::best(), Kernel::Scalar);
+            assert!(Kernel::available().len() >= 2);
+        }
+    }
+}
