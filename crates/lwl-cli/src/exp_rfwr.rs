@@ -197,30 +197,77 @@ impl Irrelevant {
     }
 }
 
+/// Experiment-only ridge learning rate `α_r` of `rfwr-irrelevant` (the paper gives none).
+/// The library default (1e-3) leaves the ridges where they started: eq. 21 is `O(1/W)`.
+/// Measured over 10 trials on the stream (docs/rfwr.md): 0.1, 0.3, 1 and 3 all move the
+/// ridges as §4.2 says; 0.3 gave the smallest irrelevant coefficients.
+const IRRELEVANT_RIDGE_RATE: f64 = 0.3;
+
+/// Inputs of `rfwr-irrelevant`, in the order of the model's inputs.
+const IRRELEVANT_INPUTS: [&str; 5] = ["x1", "x2", "constant", "walk", "copy of x1"];
+
+/// Per-field statistics of one input (or of the constant term, last) over all trials.
+#[derive(Default)]
+struct InputStats {
+    beta: Vec<f64>,
+    ridge: Vec<f64>,
+    d: Vec<f64>,
+}
+
 /// `rfwr-irrelevant`: §4.2, Figure 6.
+///
+/// Protocol: the paper says only that, apart from the three extra inputs and the lower
+/// noise, "training data was generated uniformly by the function (20)", and one extra input
+/// is a Brownian walk, a signal in time. By default every epoch is 500 **fresh** samples (the
+/// walk continues), so the pre-update error `e_cv` of eqs. 16-17 and 21 is the error on a
+/// sample the field has not learned — what the leave-one-out approximation assumes.
+/// `--points N` instead re-presents one fixed set of `N` points in every epoch, the protocol
+/// of §4.1: there each point is seen again after the field has fitted it, `e_cv` becomes a
+/// training error, and eq. 21 shrinks *every* ridge (docs/rfwr.md measures both).
 pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
     let epochs = args.epochs.unwrap_or(IRRELEVANT_EPOCHS).max(1);
     let trials = args.trials.unwrap_or(10).max(1);
-    let (mut test1, mut test2, mut fields) = (Vec::new(), Vec::new(), Vec::new());
-    let mut coef: [Vec<f64>; 3] = Default::default();
-    let mut ridge: [Vec<f64>; 5] = Default::default();
+    let fixed = args.points.map(|n| n.max(1));
+    let (mut test1, mut test2, mut test2_masked) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut fields, mut reinit) = (Vec::new(), Vec::new());
+    let mut stats: [InputStats; 6] = Default::default();
+    let mut coupling = Vec::new();
     for t in 0..trials {
         let seed = args.seed + t as u64;
         let mut rng = Pcg64::seed_from_u64(seed ^ 0x1AA0_0000);
         let noise = Normal::new(0.0, 0.05).expect("valid");
         let mut inputs = Irrelevant::new();
-        let mut train = Dataset::new(5, 1);
-        for _ in 0..500 {
+        let mut sample = |rng: &mut Pcg64| {
             let (x1, x2) = (rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0));
-            let row = inputs.row(x1, x2, 0.0, &mut rng);
-            train.push(&row, &[datasets::cross(x1, x2) + noise.sample(&mut rng)]);
-        }
-        let params = paper_params(args, 5, 1e-7, seed, |p| p.init_ridge(0.25).update_ridge(true))?;
+            let row = inputs.row(x1, x2, 0.0, rng);
+            (row, datasets::cross(x1, x2) + noise.sample(rng))
+        };
+        let params = paper_params(args, 5, 1e-7, seed, |p| {
+            p.init_ridge(0.25).update_ridge(true).ridge_rate(IRRELEVANT_RIDGE_RATE)
+        })?;
         let mut model = params.build()?;
-        train_epochs(&mut model, &train, epochs, seed, |_| Ok(()))?;
+        match fixed {
+            Some(n) => {
+                let mut train = Dataset::new(5, 1);
+                for _ in 0..n {
+                    let (row, y) = sample(&mut rng);
+                    train.push(&row, &[y]);
+                }
+                train_epochs(&mut model, &train, epochs, seed, |_| Ok(()))?;
+            }
+            None => {
+                let mut y_pred = [0.0];
+                for _ in 0..epochs * 500 {
+                    let (row, y) = sample(&mut rng);
+                    model.update(&row, &[y], &mut y_pred)?;
+                }
+            }
+        }
         // Test1: the grid with the irrelevant inputs at their typical values, predicting
-        // with beta_0, beta_1, beta_2 only.
-        let (mut p1, mut p2, mut target) = (Vec::new(), Vec::new(), Vec::new());
+        // with beta_0, beta_1, beta_2 only. Test2: fresh irrelevant inputs offset by +0.1,
+        // full prediction; "masked" is Test2's inputs with Test1's coefficients, i.e. what
+        // the offset does through the activations alone.
+        let (mut p1, mut p2, mut pm, mut target) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut test_inputs = Irrelevant::new();
         let use_input = [true, true, false, false, false];
         for i in 0..41 {
@@ -232,67 +279,112 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
                 let row = test_inputs.row(x1, x2, 0.1, &mut rng);
                 model.predict(&row, &mut y)?;
                 p2.push(y[0]);
+                model.predict_with_inputs(&row, &use_input, &mut y)?;
+                pm.push(y[0]);
                 target.push(datasets::cross(x1, x2));
             }
         }
         test1.push(lwl::metrics::nmse(&p1, &target, 1)[0]);
         test2.push(lwl::metrics::nmse(&p2, &target, 1)[0]);
+        test2_masked.push(lwl::metrics::nmse(&pm, &target, 1)[0]);
         fields.push(model.n_fields() as f64);
+        reinit.push(model.stats().reinitialised as f64);
         for f in model.fields() {
-            for (k, c) in coef.iter_mut().enumerate() {
-                c.push(f.beta[2 + k]);
+            for (i, s) in stats.iter_mut().enumerate() {
+                s.beta.push(f.beta[i]);
+                s.ridge.push(f.ridge[i]);
+                if i < 5 {
+                    s.d.push(f.metric.d_at(i, i));
+                }
             }
-            for (k, r) in ridge.iter_mut().enumerate() {
-                r.push(f.ridge[k]);
-            }
+            coupling.push(f.metric.d_at(0, 4) / (f.metric.d_at(0, 0) * f.metric.d_at(4, 4)).sqrt());
         }
     }
     let (t1m, t1s) = mean_sd(&test1);
     let (t2m, t2s) = mean_sd(&test2);
-    let all: Vec<f64> = coef.iter().flatten().copied().collect();
-    let abs: Vec<f64> = all.iter().map(|v| v.abs()).collect();
+    let (tmm, tms) = mean_sd(&test2_masked);
+    let abs: Vec<f64> = stats[2..5].iter().flat_map(|s| s.beta.iter().map(|v| v.abs())).collect();
     let (abs_m, abs_s) = mean_sd(&abs);
-    let names = ["beta_3 (constant)", "beta_4 (brownian)", "beta_5 (copy of x)"];
+    let protocol = match fixed {
+        Some(n) => format!("one fixed set of {n} points re-presented every epoch"),
+        None => "500 fresh samples per epoch".to_string(),
+    };
     let mut text = String::new();
     writeln!(
         text,
-        "rfwr-irrelevant: cross function + 3 irrelevant inputs, 500 points, noise N(0, 0.0025), \
-         ridge initialised at 0.25, {epochs} epochs (paper: 1000), {trials} trials (seeds {}..)",
+        "rfwr-irrelevant: cross function + 3 irrelevant inputs, noise N(0, 0.0025), ridge \
+         initialised at 0.25, ridge_rate {IRRELEVANT_RIDGE_RATE} unless --set; {protocol}; \
+         {epochs} epochs (paper: 1000), {trials} trials (seeds {}..)",
         args.seed
     )?;
-    writeln!(text, "{:>36} {:>10} {:>10}", "", "mean", "sd")?;
-    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "Test1 nMSE (beta_0..beta_2 only)", t1m, t1s)?;
-    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "Test2 nMSE (irrelevant inputs +0.1)", t2m, t2s)?;
-    let mut coef_json = Vec::new();
-    for (name, c) in names.iter().zip(&coef) {
-        let (m, s) = mean_sd(c);
-        writeln!(text, "{:>36} {:>10.4} {:>10.4}", name, m, s)?;
-        coef_json.push(json!({ "name": name, "mean": m, "sd": s }));
-    }
-    writeln!(text, "{:>36} {:>10.4} {:>10.4}", "|irrelevant beta|", abs_m, abs_s)?;
-    let ridge_means: Vec<f64> = ridge.iter().map(|r| mean_sd(r).0).collect();
+    writeln!(text, "{:>44} {:>10} {:>10}", "", "mean", "sd")?;
+    writeln!(text, "{:>44} {:>10.4} {:>10.4}", "Test1 nMSE (beta_0..beta_2 only)", t1m, t1s)?;
+    writeln!(text, "{:>44} {:>10.4} {:>10.4}", "Test2 nMSE (irrelevant inputs +0.1)", t2m, t2s)?;
     writeln!(
         text,
-        "{:>36} {}",
-        "mean ridge r per input",
-        ridge_means.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" ")
+        "{:>44} {:>10.4} {:>10.4}",
+        "Test2 inputs, beta_0..beta_2 only (activations)", tmm, tms
     )?;
-    writeln!(text, "{:>36} {:>10.1}", "fields", mean_sd(&fields).0)?;
+    writeln!(text, "{:>44} {:>10.2}", "Test2 / Test1", t2m / t1m)?;
+    writeln!(text, "{:>44} {:>10.4} {:>10.4}", "|irrelevant beta|", abs_m, abs_s)?;
+    writeln!(
+        text,
+        "{:>22} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "per field, input", "beta mean", "beta sd", "|beta|", "ridge r", "D_ii"
+    )?;
+    let mut per_input = Vec::new();
+    for (i, s) in stats.iter().enumerate() {
+        let name = IRRELEVANT_INPUTS.get(i).copied().unwrap_or("constant term");
+        let (bm, bs) = mean_sd(&s.beta);
+        let babs = lwl::metrics::mean(&s.beta.iter().map(|v| v.abs()).collect::<Vec<_>>());
+        let rm = mean_sd(&s.ridge).0;
+        let dm = if s.d.is_empty() { f64::NAN } else { mean_sd(&s.d).0 };
+        writeln!(
+            text,
+            "{:>22} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.1}",
+            name, bm, bs, babs, rm, dm
+        )?;
+        per_input.push(json!({
+            "input": name, "beta_mean": bm, "beta_sd": bs, "abs_beta": babs,
+            "ridge_mean": rm, "d_mean": if s.d.is_empty() { None } else { Some(dm) },
+        }));
+    }
+    let (cm, cs) = mean_sd(&coupling);
+    writeln!(text, "{:>44} {:>10.3} {:>10.3}", "D(x1, copy) / sqrt(D_11 D_copy)", cm, cs)?;
+    writeln!(text, "{:>44} {:>10.1}", "fields", mean_sd(&fields).0)?;
+    writeln!(text, "{:>44} {:>10.1}", "re-initialisations", mean_sd(&reinit).0)?;
+    let names = ["beta_3 (constant)", "beta_4 (brownian)", "beta_5 (copy of x)"];
+    let coef_json: Vec<_> = names
+        .iter()
+        .zip(&stats[2..5])
+        .map(|(name, s)| {
+            let (m, sd) = mean_sd(&s.beta);
+            json!({ "name": name, "mean": m, "sd": sd })
+        })
+        .collect();
     let json = json!({
         "experiment": "rfwr-irrelevant",
         "seed": args.seed,
         "epochs": epochs,
         "trials": trials,
+        "protocol": if fixed.is_some() { "fixed" } else { "stream" },
+        "fixed_points": fixed,
         "test1_nmse": test1,
         "test2_nmse": test2,
+        "test2_masked_nmse": test2_masked,
         "irrelevant_coefficients": coef_json,
-        "ridge_mean_per_input": ridge_means,
+        "per_input": per_input,
+        "ridge_mean_per_input": stats[..5].iter().map(|s| mean_sd(&s.ridge).0).collect::<Vec<_>>(),
+        "x1_copy_metric_correlation": cm,
         "n_rfs": fields,
+        "reinitialised": reinit,
         "summary": {
             "test1_nmse": t1m,
             "test1_nmse_sd": t1s,
             "test2_nmse": t2m,
             "test2_nmse_sd": t2s,
+            "test2_masked_nmse": tmm,
+            "test2_to_test1": t2m / t1m,
             "irrelevant_abs_beta": abs_m,
             "irrelevant_abs_beta_sd": abs_s,
         },
@@ -533,6 +625,23 @@ mod tests {
         }
     }
 
+    fn irrelevant_args(
+        points: Option<usize>,
+        epochs: usize,
+        sets: &[(&str, &str)],
+    ) -> ExperimentArgs {
+        ExperimentArgs {
+            name: "rfwr-irrelevant".into(),
+            seed: 1,
+            trials: Some(2),
+            epochs: Some(epochs),
+            points,
+            sets: sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            json: true,
+            runs: 1,
+        }
+    }
+
     #[test]
     fn shift_uses_its_documented_settings_and_reports_consistent_ratios() {
         let out = shift(&shift_args(&[])).unwrap().json;
@@ -566,5 +675,46 @@ mod tests {
         }
         // The last region is never trained on again, so it cannot change after it is learned.
         assert_eq!(col("nmse_each_after_learned", 2), col("nmse_each_after_t3", 2));
+    }
+
+    #[test]
+    fn irrelevant_ridges_move_as_section_4_2_says_on_the_stream_only() {
+        let ridges = |out: &serde_json::Value| -> Vec<f64> {
+            out["ridge_mean_per_input"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        };
+        let stream = irrelevant(&irrelevant_args(None, 5, &[])).unwrap().json;
+        assert_eq!(stream["protocol"], "stream");
+        // The experiment's ridge rate is exactly the documented one, and --set overrides it.
+        let explicit =
+            irrelevant(&irrelevant_args(None, 5, &[("ridge_rate", "0.3")])).unwrap().json;
+        assert_eq!(stream, explicit);
+        // Fresh samples: the ridges of x1, x2 fall below their initial 0.25 and those of the
+        // constant, the walk and the copy of x1 rise above it ("they increased for the
+        // irrelevant inputs and decreased to zero for the relevant inputs").
+        let r = ridges(&stream);
+        assert!(r[0] < 0.24 && r[1] < 0.24, "{r:?}");
+        assert!(r[2..].iter().all(|v| *v > 0.255), "{r:?}");
+        // Without ridge learning the irrelevant coefficients are larger.
+        let frozen =
+            irrelevant(&irrelevant_args(None, 5, &[("update_ridge", "false")])).unwrap().json;
+        let abs = |o: &serde_json::Value| o["summary"]["irrelevant_abs_beta"].as_f64().unwrap();
+        assert!(abs(&stream) < 0.8 * abs(&frozen), "{} vs {}", abs(&stream), abs(&frozen));
+        // One fixed set re-presented every epoch (the protocol of §4.1): once each point has
+        // been seen many times, eq. 21 lowers every ridge, the irrelevant ones included, and
+        // the irrelevant coefficients grow.
+        let fixed = irrelevant(&irrelevant_args(Some(500), 40, &[])).unwrap().json;
+        assert_eq!(fixed["protocol"], "fixed");
+        assert!(ridges(&fixed).iter().all(|v| *v < 0.24), "{:?}", ridges(&fixed));
+        assert!(abs(&fixed) > 2.0 * abs(&stream), "{} vs {}", abs(&fixed), abs(&stream));
+        // Test2's two parts: the masked variant differs from Test2 only in the coefficients.
+        let s = &stream["summary"];
+        let (t1, t2) = (s["test1_nmse"].as_f64().unwrap(), s["test2_nmse"].as_f64().unwrap());
+        assert!((s["test2_to_test1"].as_f64().unwrap() - t2 / t1).abs() < 1e-12);
+        assert!(s["test2_masked_nmse"].as_f64().unwrap() > 0.0);
     }
 }

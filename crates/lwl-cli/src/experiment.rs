@@ -21,7 +21,8 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Training points per phase of rfwr-shift (default 50,000), or of the lwpr-cross
-    /// streams (default 100,000).
+    /// streams (default 100,000), or of rfwr-irrelevant's fixed training set (default: a
+    /// fresh stream of 500 samples per epoch).
     #[arg(long)]
     pub points: Option<usize>,
     /// Override a learner parameter of the experiment, e.g. --set outlier_phi=3.291.
