@@ -78,7 +78,43 @@ impl Steps {
             Steps::Guarded
         }
     }
+
+    /// Largest change of an IDBD log learning rate `ln α` in one update: ±0.1 with the
+    /// reference rules (the reference library's limit), ±20 otherwise (the width of the
+    /// clamp `[−10, 10]` on `ln α`, i.e. no limit per step; bit for bit the rule of earlier
+    /// builds). Without the per-step limit one update may raise `α` by any factor up to
+    /// `e^20`; with the reference's settings on cross20d (`meta_rate = 250`) that made the
+    /// learning rates of a full metric jump, and the fields along the narrow ridge of the
+    /// cross (`exp(−50 x2²)`) stayed too wide on seeds 1 and 3 (nMSE 0.0074 and 0.0081;
+    /// 0.0059 and 0.0068 with both reference rules, see [`Steps::prune_first`]).
+    pub(crate) fn max_log_rate_step(self) -> f64 {
+        if self == Steps::Reference { REFERENCE_MAX_LOG_RATE_STEP } else { 2.0 * LOG_ALPHA_MAX }
+    }
+
+    /// Of two fields both activated above `w_prune`, whether the one with metric `a` (rather
+    /// than `b`) is the smaller one, which is pruned. Both rules mean "the narrower field":
+    /// by default the larger `det D` (the RFWR paper's volume; exact and cheap, `M` is
+    /// triangular); with the reference rules the larger `trace D`, the reference library's
+    /// comparison. They differ when inputs are irrelevant or span a subspace: `det D` of a
+    /// 20-input field is a product over all 20 directions, most of which (cross20d: 8 null
+    /// directions of the rotated plane and 10 noise inputs) carry no data, while
+    /// `trace D` is dominated by the narrowest directions. On cross20d with the
+    /// reference's settings, seeds 1-5: nMSE 0.0074 0.0057 0.0064 0.0061 0.0062 with the
+    /// trace alone, 0.0077 0.0052 0.0076 0.0076 0.0089 with the ±0.1 rate limit alone,
+    /// 0.0059 0.0048 0.0068 0.0060 0.0064 with both (0.0074 0.0055 0.0081 0.0065 0.0068
+    /// with neither).
+    pub(crate) fn prune_first(self, a: &crate::metric::Metric, b: &crate::metric::Metric) -> bool {
+        if self == Steps::Reference {
+            let trace = |m: &crate::metric::Metric| (0..m.n()).map(|i| m.d_at(i, i)).sum::<f64>();
+            trace(a) >= trace(b)
+        } else {
+            a.log_det() >= b.log_det()
+        }
+    }
 }
+
+/// [`Steps::max_log_rate_step`] of the reference rules.
+const REFERENCE_MAX_LOG_RATE_STEP: f64 = 0.1;
 
 /// Effective samples a projection must have seen, at forgetting factor `lambda`, before its
 /// leave-one-out statistics start: `0.1/(1 − λ)`, at least `n_in`. Without forgetting
@@ -280,6 +316,7 @@ impl Field {
             max_step,
             max_growth: if steps == Steps::Reference { f64::INFINITY } else { MAX_RELATIVE_GROWTH },
             symmetric: steps == Steps::Guarded,
+            max_log_step: steps.max_log_rate_step(),
         };
         if self.metric.is_diagonal() {
             // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
@@ -410,6 +447,10 @@ struct StepRule {
     max_growth: f64,
     /// The guarded rules: a growth of `|M_kl|` is limited like a decrease (`limit`).
     symmetric: bool,
+    /// Largest change of `ln α` per update ([`Steps::max_log_rate_step`]); at least the
+    /// Taylor range `0.05` of [`StepRule::step`], so that the vector kernels (`lanes`),
+    /// which take only entries within that range, need not know it.
+    max_log_step: f64,
 }
 
 impl StepRule {
@@ -447,7 +488,8 @@ impl StepRule {
 
     /// The change to subtract from `M_kl` (currently `m`), updating its learning rate
     /// `alpha` (and with IDBD its trace `h`, Constructive eqs. 25-26: `ln α ← ln α − θ g h`,
-    /// `h ← h [1 − α g2]⁺ − α g`); a non-finite gradient is ignored.
+    /// `h ← h [1 − α g2]⁺ − α g`, with `|Δ ln α|` at most `max_log_step`); a non-finite
+    /// gradient is ignored.
     ///
     /// A step that would *shrink* `|M_kl|` by more than `limit` is not taken and halves the
     /// learning rate instead — the reference library's rule (it refuses decreases of `M_kl`;
@@ -490,7 +532,7 @@ impl StepRule {
                 let factor = if delta.abs() < 0.05 {
                     1.0 + delta * (1.0 + delta * (0.5 + delta / 6.0))
                 } else {
-                    delta.clamp(2.0 * LOG_ALPHA_MIN, 2.0 * LOG_ALPHA_MAX).exp()
+                    delta.clamp(-self.max_log_step, self.max_log_step).exp()
                 };
                 *alpha = (*alpha * factor).clamp(LOG_ALPHA_MIN.exp(), LOG_ALPHA_MAX.exp());
                 let step = *alpha * g;
@@ -569,7 +611,55 @@ mod tests {
             max_step,
             max_growth: f64::INFINITY,
             symmetric: false,
+            max_log_step: REFERENCE_MAX_LOG_RATE_STEP,
         }
+    }
+
+    #[test]
+    fn with_reference_steps_a_log_learning_rate_moves_by_at_most_a_tenth_per_update() {
+        assert_eq!(Steps::Reference.max_log_rate_step(), 0.1);
+        // The other rule sets keep the former clamp of Δ at ±2·LOG_ALPHA_MAX (bit for bit).
+        assert_eq!(Steps::Guarded.max_log_rate_step(), 20.0);
+        assert_eq!(Steps::Bounded.max_log_rate_step(), 20.0);
+        // Δ = −θ g h = −250 · 0.01 · (∓2) = ±5: α would change e^5-fold.
+        for (h0, want) in [(-2.0, 0.1f64), (2.0, -0.1)] {
+            let mr = StepRule { meta: true, meta_rate: 250.0, ..rule(10.0) };
+            let (mut alpha, mut h) = (1.0, h0);
+            let g = 0.01;
+            let step = mr.step(g, 0.0, 10.0, 1.0, &mut alpha, Some(&mut h));
+            assert!((alpha - want.exp()).abs() < 1e-15, "α {alpha}");
+            assert_eq!(step, alpha * g);
+            let free = StepRule { max_log_step: 20.0, ..mr };
+            let (mut alpha, mut h) = (1.0, h0);
+            free.step(g, 0.0, 10.0, 1.0, &mut alpha, Some(&mut h));
+            assert!((alpha - (want * 50.0).exp()).abs() < 1e-9 * alpha, "α {alpha}");
+        }
+        // Small Δ (the Taylor range the vector kernels take) is not affected.
+        let mr = StepRule { meta: true, meta_rate: 1.0, ..rule(10.0) };
+        let (mut alpha, mut h) = (1.0, -2.0);
+        mr.step(0.01, 0.0, 10.0, 1.0, &mut alpha, Some(&mut h));
+        let d: f64 = 0.02;
+        assert_eq!(alpha, 1.0 + d * (1.0 + d * (0.5 + d / 6.0)));
+    }
+
+    #[test]
+    fn with_reference_steps_the_field_with_the_larger_trace_is_pruned() {
+        use crate::metric::Metric;
+        // a: det 0.4, trace 4.1; b: det 1, trace 2.
+        let a = Metric::diagonal(&[4.0, 0.1]).unwrap();
+        let b = Metric::diagonal(&[1.0, 1.0]).unwrap();
+        assert!(Steps::Reference.prune_first(&a, &b));
+        assert!(!Steps::Reference.prune_first(&b, &a));
+        for steps in [Steps::Guarded, Steps::Bounded] {
+            assert!(!steps.prune_first(&a, &b));
+            assert!(steps.prune_first(&b, &a));
+        }
+        // Full metrics: the trace is Σ D_ii.
+        let fa = Metric::full(&[4.0, 1.0, 1.0, 0.5], 2).unwrap();
+        let fb = Metric::full(&[2.0, 0.0, 0.0, 2.0], 2).unwrap();
+        // det: 1.0 vs 4.0; trace: 4.5 vs 4.
+        assert!(Steps::Reference.prune_first(&fa, &fb));
+        assert!(!Steps::Guarded.prune_first(&fa, &fb));
     }
 
     #[test]

@@ -487,7 +487,8 @@ impl OutputModel {
             *hint = self.fields.len() - 1;
         } else if second_w > p.w_prune {
             let (a, b) = (best_i, second_i);
-            let victim = if self.fields[a].metric.log_det() >= self.fields[b].metric.log_det() {
+            let steps = super::metric::Steps::of(p);
+            let victim = if steps.prune_first(&self.fields[a].metric, &self.fields[b].metric) {
                 a
             } else {
                 b

@@ -327,6 +327,8 @@ mod tests {
                 // guarded rules (growth limited like a decrease).
                 max_growth: [0.3, 0.05, f64::INFINITY, 0.3][rng.random_range(0..4)],
                 symmetric: rng.random_range(0..4) == 0,
+                // The reference rules' limit on Δ ln α, or none.
+                max_log_step: [0.1, 20.0][rng.random_range(0..2)],
             };
             let mut buf = MetricScratch::new(n, n * n);
             f0.metric.m_times(&dx, &mut buf.mdx);
