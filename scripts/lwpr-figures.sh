@@ -48,6 +48,9 @@ for section in $sections; do
       $LWL eval --algo lwpr $ARM --epochs 5 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 5 epochs"
       $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 --set init_d=0.1 --set init_alpha=1000 --json | summary "arm7 50-D shuffle 5 epochs, init_d 0.1"
       $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=10 --json | summary "arm7 21-D shuffle 5 epochs, init_d 0.2, init_alpha 10"
+      # Faithfulness check: the reference library's own best settings, its rules.
+      $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 --set init_d=0.2 --set init_alpha=1 $RS --json | summary "arm7 21-D shuffle 1 epoch, library settings, reference_steps"
+      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=1 $RS --json | summary "arm7 21-D shuffle 5 epochs, library settings, reference_steps"
       ;;
     latency)
       $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed 1 $OURS20 --latency 10000 --json | python3 -c "import json,sys; r=json.load(sys.stdin); print('cross20d latency (µs):', json.dumps(r['latency']))"

@@ -41,7 +41,7 @@ pub enum InitD {
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
 /// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
 /// | `bounded_steps` | false | bounded narrowing rules: a field created wider than the data narrows (see below); better on shuffled data, worse in temporal order |
-/// | `reference_steps` | false | the reference library's metric-step rules, unbounded (overrides `bounded_steps`) |
+/// | `reference_steps` | false | the reference library's metric-step rules, unbounded, its IDBD rate limit and pruning comparison (overrides `bounded_steps`) |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -108,8 +108,13 @@ pub struct LwprParams {
     #[serde(default)]
     pub bounded_steps: bool,
     /// The reference library's metric-step rules, unbounded: every narrowing step is taken
-    /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps` (unbounded, both make arm7
-    /// fields narrow without end: 2,000-2,600 fields per torque).
+    /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps`; with `meta` an IDBD log
+    /// learning rate moves by at most 0.1 per update, and of two fields activated above
+    /// `w_prune` the one with the larger `trace D` is pruned (the library's two rules; by
+    /// default `ln α` is not limited per step and the larger `det D` goes). With the
+    /// reference's settings these rules pass the issue's bar on cross2d/10d/20d, seeds 1-5;
+    /// with `init_d = 0.5, init_alpha = 1000` they make arm7 fields narrow without end
+    /// (2,000-2,600 fields per torque).
     #[serde(default)]
     pub reference_steps: bool,
     /// Input divisors.
