@@ -138,6 +138,95 @@ fn block_quads2_with(
     }
 }
 
+/// Largest input dimension of the blocked full-metric layout (the kernel keeps the 8 lanes'
+/// `x − c` of every dimension in registers or on the stack).
+pub(crate) const FULL_MAX: usize = 64;
+
+/// Entries of the packed upper triangle of an `n × n` matrix.
+pub(crate) const fn tri_len(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// `q = |M (x − c)|²` of the 8 fields of one block with full metrics (`cb`: centres `[dim][lane]`,
+/// `mb`: the upper triangles of their `M`, packed row by row, `[entry][lane]`) and the mask of
+/// the lanes below `q_lim`. Per lane, exactly [`crate::metric::Metric::quad_between`]'s
+/// arithmetic: `dx_j = x_j − c_j`, row `k`'s sum `Σ_{j≥k} M_kj dx_j` in column order from the
+/// diagonal, `q += s_k²` in row order; the block is abandoned once every lane exceeds `q_lim`
+/// after a multiple of 4 rows. `n ≤ FULL_MAX`.
+#[inline]
+pub(crate) fn block_full_quads(
+    x: &[f64],
+    cb: &[f64],
+    mb: &[f64],
+    q_lim: f64,
+) -> ([f64; LANES], u32) {
+    block_full_with(Kernel::best(), x, cb, mb, q_lim)
+}
+
+/// [`block_full_quads`] with `kernel` (see [`block_quads_with`]).
+#[inline(always)]
+fn block_full_with(
+    kernel: Kernel,
+    x: &[f64],
+    cb: &[f64],
+    mb: &[f64],
+    q_lim: f64,
+) -> ([f64; LANES], u32) {
+    let kernel = kernel.checked();
+    let mut n = x.len().min(cb.len() / LANES).min(FULL_MAX);
+    while tri_len(n) * LANES > mb.len() {
+        n -= 1;
+    }
+    let (x, cb, mb) = (&x[..n], &cb[..n * LANES], &mb[..tri_len(n) * LANES]);
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        Kernel::Avx512 => unsafe { x86::block_full_avx512(x, cb, mb, q_lim) },
+        _ => block_full_scalar(x, cb, mb, q_lim),
+    }
+}
+
+/// Whether [`block_full_quads`] runs a vector kernel on this CPU (AVX-512): without one its
+/// scalar definition is slower than a per-field loop over the fields' own `M`, which callers
+/// should then use (same bits).
+#[inline]
+pub(crate) fn full_kernel_available() -> bool {
+    Kernel::best() == Kernel::Avx512
+}
+
+/// The definition [`block_full_quads`]' kernel follows.
+fn block_full_scalar(x: &[f64], cb: &[f64], mb: &[f64], q_lim: f64) -> ([f64; LANES], u32) {
+    let n = x.len();
+    let mut dx = [[0.0f64; LANES]; FULL_MAX];
+    for j in 0..n {
+        for l in 0..LANES {
+            dx[j][l] = x[j] - cb[j * LANES + l];
+        }
+    }
+    let mut q = [0.0f64; LANES];
+    let mut e = 0;
+    for k in 0..n {
+        let mut s = [0.0f64; LANES];
+        for dxj in &dx[k..n] {
+            for l in 0..LANES {
+                s[l] += mb[e * LANES + l] * dxj[l];
+            }
+            e += 1;
+        }
+        for l in 0..LANES {
+            q[l] += s[l] * s[l];
+        }
+        if (k + 1) % 4 == 0 && q.iter().all(|&v| v > q_lim) {
+            break;
+        }
+    }
+    let mut m = 0u32;
+    for (l, &ql) in q.iter().enumerate() {
+        m |= u32::from(ql < q_lim) << l;
+    }
+    (q, m)
+}
+
 /// The definition [`block_quads`]' kernels follow.
 fn block_quads_scalar(x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> ([f64; LANES], u32) {
     let mut q = [0.0f64; LANES];
@@ -199,7 +288,7 @@ fn reduce8(s: &[f64; 8]) -> f64 {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{LANES, reduce8};
+    use super::{FULL_MAX, LANES, reduce8};
     use std::arch::x86_64::*;
 
     /// [`super::block_quads_scalar`], one register per block.
@@ -282,6 +371,76 @@ mod x86 {
             (v, u32::from(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim)))
         };
         [out(q0), out(q1)]
+    }
+
+    /// [`super::block_full_scalar`]: 8 lanes per register, four rows interleaved (four
+    /// independent chains; each row's terms still added in column order).
+    ///
+    /// # Safety
+    /// The CPU supports AVX-512F; `x.len() ≤ FULL_MAX`, `cb.len() == 8 n`, `mb.len() == 8
+    /// n(n+1)/2`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn block_full_avx512(
+        x: &[f64],
+        cb: &[f64],
+        mb: &[f64],
+        q_lim: f64,
+    ) -> ([f64; LANES], u32) {
+        let n = x.len();
+        // Only the first `n` are written and read (no 4 KiB zeroing per block).
+        let mut dxu = [std::mem::MaybeUninit::<__m512d>::uninit(); FULL_MAX];
+        for (j, &xj) in x.iter().enumerate() {
+            // SAFETY: `8 j + 8 ≤ cb.len()`.
+            let c = unsafe { _mm512_loadu_pd(cb.as_ptr().add(j * LANES)) };
+            dxu[j].write(_mm512_sub_pd(_mm512_set1_pd(xj), c));
+        }
+        // SAFETY: entries `0..n` were written just above.
+        let dx: &[__m512d] = unsafe { std::slice::from_raw_parts(dxu.as_ptr().cast(), n) };
+        let lim = _mm512_set1_pd(q_lim);
+        let mp = mb.as_ptr();
+        // SAFETY (every load below): entry `e < n(n+1)/2`, so `8 e + 8 ≤ mb.len()`.
+        let m_at = |e: usize| unsafe { _mm512_loadu_pd(mp.add(e * LANES)) };
+        let mut q = _mm512_setzero_pd();
+        let mut k = 0;
+        // Row `k` starts at packed entry `start(k)`; entry `(k, j)` is `start(k) + j − k`.
+        let start = |k: usize| k * n - k * k.saturating_sub(1) / 2;
+        while k + 4 <= n {
+            let e = [start(k), start(k + 1), start(k + 2), start(k + 3)];
+            let mut s = [_mm512_setzero_pd(); 4];
+            // The first three columns hold the rows' diagonals (row `k + r` starts at `k + r`).
+            for j in 0..3 {
+                for r in 0..=j {
+                    s[r] = _mm512_add_pd(s[r], _mm512_mul_pd(m_at(e[r] + j - r), dx[k + j]));
+                }
+            }
+            for j in 3..n - k {
+                for r in 0..4 {
+                    s[r] = _mm512_add_pd(s[r], _mm512_mul_pd(m_at(e[r] + j - r), dx[k + j]));
+                }
+            }
+            for sr in s {
+                q = _mm512_add_pd(q, _mm512_mul_pd(sr, sr));
+            }
+            k += 4;
+            if _mm512_cmp_pd_mask::<_CMP_LE_OQ>(q, lim) == 0 {
+                // Every lane exceeds the limit (or is NaN): it is no lane's business any more.
+                break;
+            }
+        }
+        if _mm512_cmp_pd_mask::<_CMP_LE_OQ>(q, lim) != 0 {
+            for k in k..n {
+                let mut s = _mm512_setzero_pd();
+                let e = start(k);
+                for j in k..n {
+                    s = _mm512_add_pd(s, _mm512_mul_pd(m_at(e + j - k), dx[j]));
+                }
+                q = _mm512_add_pd(q, _mm512_mul_pd(s, s));
+            }
+        }
+        let mut out = [0.0f64; LANES];
+        // SAFETY: `out` holds 8 `f64`.
+        unsafe { _mm512_storeu_pd(out.as_mut_ptr(), q) };
+        (out, u32::from(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim)))
     }
 
     /// [`super::block_quads_scalar`], two registers per block.
@@ -478,6 +637,59 @@ mod tests {
             let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
             assert!((want - plain).abs() <= 1e-14 * (1.0 + plain.abs()));
         }
+    }
+
+    /// The full-metric kernel returns, per lane, the bits of `Metric::quad_between` for
+    /// that lane's field (every lane below the limit; the mask exactly those), on random
+    /// upper-triangular `M` for 1-30 inputs and limits cutting blocks off at every exit.
+    #[test]
+    fn the_full_metric_kernel_matches_the_metric_bit_for_bit() {
+        use crate::metric::Metric;
+        let kernels = Kernel::available();
+        let mut s = 3u64;
+        let mut kept = 0;
+        for n in 1..=30usize {
+            for trial in 0..12 {
+                let x: Vec<f64> = (0..n).map(|_| rnd(&mut s)).collect();
+                let mut cb = vec![0.0; n * LANES];
+                let mut mb = vec![0.0; tri_len(n) * LANES];
+                let mut metrics = Vec::new();
+                for l in 0..LANES {
+                    let mut metric = Metric::scaled_identity(n, 1.0, false).expect("metric");
+                    let mut e = 0;
+                    for k in 0..n {
+                        for j in k..n {
+                            let v =
+                                if j == k { 1.0 + rnd(&mut s).abs() } else { 0.5 * rnd(&mut s) };
+                            let v = v * [0.3, 1.0, 3.0][(trial + l) % 3];
+                            metric.m_mut()[k * n + j] = v;
+                            mb[e * LANES + l] = v;
+                            e += 1;
+                        }
+                    }
+                    metric.refresh_d();
+                    for j in 0..n {
+                        cb[j * LANES + l] = x[j] + 0.4 * rnd(&mut s);
+                    }
+                    metrics.push(metric);
+                }
+                let q_lim = [0.5, 2.0, 13.8, 60.0][trial % 4];
+                for &k in &kernels {
+                    let (q, m) = block_full_with(k, &x, &cb, &mb, q_lim);
+                    for (l, metric) in metrics.iter().enumerate() {
+                        let c: Vec<f64> = (0..n).map(|j| cb[j * LANES + l]).collect();
+                        let mut dx = vec![0.0; n];
+                        let want = metric.quad_between(&x, &c, f64::INFINITY, &mut dx);
+                        assert_eq!(m & (1 << l) != 0, want < q_lim, "{k:?} n {n} lane {l}");
+                        if want < q_lim {
+                            assert_eq!(q[l].to_bits(), want.to_bits(), "{k:?} n {n} lane {l}");
+                            kept += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(kept > 500, "{kept}");
     }
 
     /// The CPU picks a vector kernel where it has one (so the test above compares one).

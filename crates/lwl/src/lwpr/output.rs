@@ -1,7 +1,10 @@
 //! The receptive fields of one output dimension, with contiguous copies of their centres
 //! and diagonal metrics so that finding the active fields is one tight pass over memory.
 
-use super::blocks::{LANES, block_quads, block_quads2, dot8};
+use super::blocks::{
+    FULL_MAX, LANES, block_full_quads, block_quads, block_quads2, dot8, full_kernel_available,
+    tri_len,
+};
 use super::field::Field;
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
@@ -28,6 +31,10 @@ pub struct OutputModel {
     block_c: Vec<f64>,
     /// See `block_c`.
     block_d: Vec<f64>,
+    /// With full metrics (and `n ≤ FULL_MAX`), the upper triangles of the fields' `M`,
+    /// packed row by row, in the same blocks (`[block][entry][lane]`): the screening then
+    /// computes the quadratic forms of 8 fields per vector operation. Empty otherwise.
+    block_m: Vec<f64>,
     /// Above [`BLOCKED_FROM`] inputs, each field's local model as one linear function,
     /// `[β_0, x_0, b]` (stride `2n + 1`)
     /// with `b = Σ_r β_r ds_r/dx` ([`Field::local_slope`]): the PLS prediction
@@ -85,6 +92,7 @@ impl OutputModel {
             trusted: Vec::new(),
             block_c: Vec::new(),
             block_d: Vec::new(),
+            block_m: Vec::new(),
             lin: Vec::new(),
             nb: Neighbours::default(),
         }
@@ -131,6 +139,9 @@ impl OutputModel {
                 let len = self.block_c.len() + self.n * LANES;
                 self.block_c.resize(len, 0.0);
                 self.block_d.resize(len, 0.0);
+                if self.full_blocks() {
+                    self.block_m.resize(self.block_m.len() + tri_len(self.n) * LANES, 0.0);
+                }
             }
             self.refresh_block(k);
             self.lin.resize(self.lin.len() + self.n + 1, 0.0);
@@ -147,6 +158,36 @@ impl OutputModel {
     fn refresh_block(&mut self, k: usize) {
         write_lane(&mut self.block_c, &self.centers, self.n, k);
         self.refresh_block_d(k);
+        self.refresh_block_m(k);
+    }
+
+    /// Whether this output keeps the blocked full-metric layout (`block_m`): full metrics
+    /// (decided by the first field) with `BLOCKED_FROM ≤ n ≤ FULL_MAX`.
+    fn full_blocks(&self) -> bool {
+        (BLOCKED_FROM..=FULL_MAX).contains(&self.n)
+            && self.fields.first().is_some_and(|f| !f.metric.is_diagonal())
+    }
+
+    /// Copies the upper triangle of field `k`'s `M` into its lane of `block_m` (full
+    /// metrics only; writes what fits).
+    fn refresh_block_m(&mut self, k: usize) {
+        let n = self.n;
+        let (Some(f), true) = (self.fields.get(k), self.full_blocks()) else {
+            return;
+        };
+        let (base, lane) = ((k / LANES) * tri_len(n) * LANES, k % LANES);
+        let m = f.metric.m();
+        let mut e = 0;
+        for r in 0..n {
+            for c in r..n {
+                if let (Some(dst), Some(&v)) =
+                    (self.block_m.get_mut(base + e * LANES + lane), m.get(r * n + c))
+                {
+                    *dst = v;
+                }
+                e += 1;
+            }
+        }
     }
 
     /// Copies field `k`'s diagonal metric into its lane of the blocked layout (the centre
@@ -207,6 +248,11 @@ impl OutputModel {
             let len = self.fields.len().div_ceil(LANES) * n * LANES;
             self.block_c.truncate(len);
             self.block_d.truncate(len);
+            if self.block_m.is_empty() || !self.full_blocks() {
+                self.block_m.clear();
+            } else {
+                self.block_m.truncate(self.fields.len().div_ceil(LANES) * tri_len(n) * LANES);
+            }
             for j in k..self.fields.len() {
                 self.refresh_block(j);
             }
@@ -216,6 +262,12 @@ impl OutputModel {
                 for i in 0..n {
                     self.block_c[base + i * LANES + lane] = 0.0;
                     self.block_d[base + i * LANES + lane] = 0.0;
+                }
+                let base = (last / LANES) * tri_len(n) * LANES;
+                for e in 0..tri_len(n) {
+                    if let Some(v) = self.block_m.get_mut(base + e * LANES + lane) {
+                        *v = 0.0;
+                    }
                 }
             }
         }
@@ -380,6 +432,20 @@ impl OutputModel {
             self.scan_blocks(BlockSeq::All(0..self.fields.len().div_ceil(LANES)), x, q_lim, visit);
         } else if diag {
             scan_diagonal(self.n, x, &self.centers, &self.diags, q_lim, visit);
+        } else if self.full_blocks() && full_kernel_available() {
+            let mut visit = visit;
+            let (n, nf) = (self.n, self.fields.len());
+            let (cs, ms) = (n * LANES, tri_len(n) * LANES);
+            let blocks = self.block_c.chunks_exact(cs).zip(self.block_m.chunks_exact(ms));
+            for (b, (cb, mb)) in blocks.enumerate() {
+                let (q, m) = block_full_quads(&x[..n], cb, mb, q_lim);
+                let mut m = m & ((1u32 << nf.saturating_sub(b * LANES).min(LANES)) - 1);
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    visit(b * LANES + l, q[l]);
+                }
+            }
         } else {
             let mut visit = visit;
             for (k, f) in self.fields.iter().enumerate() {
@@ -471,6 +537,8 @@ impl OutputModel {
                 if n >= BLOCKED_FROM {
                     self.refresh_block_d(k);
                 }
+            } else if n >= BLOCKED_FROM {
+                self.refresh_block_m(k);
             }
             if n >= BLOCKED_FROM {
                 self.refresh_lin(k);
@@ -584,6 +652,7 @@ impl OutputModel {
             && b(&self.diags) == b(&fresh.diags)
             && b(&self.block_c) == b(&fresh.block_c)
             && b(&self.block_d) == b(&fresh.block_d)
+            && b(&self.block_m) == b(&fresh.block_m)
             && b(&self.lin) == b(&fresh.lin)
             && self.trusted == fresh.trusted
     }
@@ -748,11 +817,17 @@ mod tests {
 
     /// The cached linear form of every field equals the projection-by-projection PLS
     /// prediction, and the blocked screening finds exactly the fields a per-field quadratic
-    /// form finds, while fields are created, updated and pruned (7 and 9 inputs).
+    /// form finds, with its `q` bit for bit, while fields are created, updated and pruned
+    /// (7 and 9 inputs, diagonal and full metrics).
     #[test]
     fn linear_forms_and_blocked_screening_match_the_fields_they_are_derived_from() {
-        for n in [7usize, 9] {
-            let p = LwprParams::new(n, 1).init_d(3.0).w_gen(0.3).w_prune(0.6).max_projections(4);
+        for (n, diag) in [(7usize, true), (9, true), (7, false), (9, false)] {
+            let p = LwprParams::new(n, 1)
+                .init_d(3.0)
+                .w_gen(0.3)
+                .w_prune(0.6)
+                .max_projections(4)
+                .diag_only(diag);
             let mut s = scratch(&p);
             let mut out = OutputModel::new(n);
             let mut state = 7u64;
@@ -784,7 +859,7 @@ mod tests {
                 }
                 let q_lim = p.kernel.q_limit(p.cutoff);
                 let mut found = Vec::new();
-                out.scan(true, &q, q_lim, &mut z, |k, qk| found.push((k, qk)));
+                out.scan(diag, &q, q_lim, &mut z, |k, qk| found.push((k, qk)));
                 let brute: Vec<usize> = (0..out.fields.len())
                     .filter(|&k| {
                         out.fields[k].metric.quad_between(
@@ -807,7 +882,7 @@ mod tests {
                         f64::INFINITY,
                         &mut z,
                     );
-                    assert!((qk - exact).abs() <= 1e-12 * (1.0 + exact), "{qk} {exact}");
+                    assert_eq!(qk.to_bits(), exact.to_bits(), "n {n} diag {diag}");
                 }
             }
             assert!(out.derived_consistent());
