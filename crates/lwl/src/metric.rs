@@ -124,6 +124,14 @@ impl Metric {
         (&mut self.m, &self.d)
     }
 
+    /// The `n` entries `M_ii` and `D_ii` of a diagonal metric, both writable: a learner that
+    /// changes `M_ii` sets `D_ii = M_ii²` itself (what [`Metric::refresh_d`] computes) in the
+    /// same pass. Empty slices for a full metric.
+    #[inline]
+    pub(crate) fn diagonal_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        if self.diag { (&mut self.m, &mut self.d) } else { (&mut [], &mut []) }
+    }
+
     /// `D_ij` for any `i, j`.
     #[inline]
     pub fn d_at(&self, i: usize, j: usize) -> f64 {

@@ -11,14 +11,26 @@
 //! leading entries are still exact: every term they add beyond their own sum is a product
 //! with a zero of `M` below its diagonal.
 //!
-//! Both products are compiled for AVX2/AVX as well and picked at run time (`multiversion`):
-//! wider registers, same operations in the same order (Rust never fuses a multiply and an
-//! add into an FMA on its own), so the same bits on every machine.
+//! Both products are compiled for AVX-512, AVX2 and AVX as well and picked at run time
+//! (`multiversion`): wider registers (a block of 8 columns is one AVX-512 register instead
+//! of two), same operations in the same order (Rust never fuses a multiply and an add into
+//! an FMA on its own), so the same bits on every machine.
 
 use multiversion::multiversion;
 
+/// Widest block of columns summed in one pass over `j` (8 AVX2 or 4 AVX-512 registers of
+/// partial sums).
+const MAX_BLOCK: usize = 32;
+
 /// `out[c] = Σ_j a(j) · b[(j0 + j)·n + c]` for `c ∈ c0..n`, `j ∈ 0..count`, summed in
-/// ascending `j`; `a(j) = a[a0 + j·a_stride]`. Columns go in blocks of 8, then 4, then 1.
+/// ascending `j`; `a(j) = a[a0 + j·a_stride]`.
+///
+/// The columns go in as few blocks as possible (up to [`MAX_BLOCK`] wide, one block of the
+/// exact remaining width at the end), each a single pass over `j`: every add of a partial
+/// sum waits for the previous one (latency ≈ 4 cycles), so a pass costs `count` times that
+/// latency however many sums it carries. Blocks of 8 then 4 then 1 columns (the former
+/// layout) made a 20-wide row three such chains one after another; one 20-wide block runs
+/// them side by side.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // one kernel serving two products with different strides
 fn combine_rows(
@@ -41,18 +53,21 @@ fn combine_rows(
     assert!((j0 + count) * n <= b.len());
     let out = &mut out[..n];
     let mut c = c0;
-    while c + 8 <= n {
-        out[c..c + 8].copy_from_slice(&block::<8>(a, a0, a_stride, count, b, j0, n, c));
-        c += 8;
+    while n - c > MAX_BLOCK {
+        let v = block::<MAX_BLOCK>(a, a0, a_stride, count, b, j0, n, c);
+        out[c..c + MAX_BLOCK].copy_from_slice(&v);
+        c += MAX_BLOCK;
     }
-    if c + 4 <= n {
-        out[c..c + 4].copy_from_slice(&block::<4>(a, a0, a_stride, count, b, j0, n, c));
-        c += 4;
+    // The last block, `n − c ∈ 1..=MAX_BLOCK` columns wide (0 only when `c0 = n`).
+    macro_rules! last_block {
+        ($($w:literal)*) => {
+            match n - c {
+                $($w => out[c..n].copy_from_slice(&block::<$w>(a, a0, a_stride, count, b, j0, n, c)),)*
+                _ => {}
+            }
+        };
     }
-    while c < n {
-        out[c] = block::<1>(a, a0, a_stride, count, b, j0, n, c)[0];
-        c += 1;
-    }
+    last_block!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32);
 }
 
 /// Columns `c..c + B` of [`combine_rows`], with the `B` partial sums in registers.
@@ -87,29 +102,184 @@ fn block<const B: usize>(
     acc
 }
 
-/// `d = MᵀM` (all `n × n` entries). `D_il = Σ_{k ≤ i} M_ki M_kl`, in ascending `k`.
-#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+/// Widest block of columns of a [`pair_rows`] pass (two rows of partial sums in registers).
+const MAX_PAIR_BLOCK: usize = 24;
+
+/// The shared rows and coefficients of a [`pair_rows`] pass: output row `r ∈ {0, 1}` sums
+/// `a[base_r + j·stride] · b[j·n + c]` over `j ∈ shared`, row 0 first the single term
+/// `j = head0` (if any), row 1 last the term `j = tail1` (if any), all in ascending `j`.
+#[derive(Clone, Copy)]
+struct Pair {
+    base: [usize; 2],
+    stride: usize,
+    shared: (usize, usize),
+    head0: Option<usize>,
+    tail1: Option<usize>,
+}
+
+impl Pair {
+    /// The rows `j` of `b` the pass reads: `lo..hi`.
+    fn span(&self) -> (usize, usize) {
+        let lo = self.head0.unwrap_or(self.shared.0).min(self.shared.0);
+        let hi = self.tail1.map_or(self.shared.1, |t| t + 1).max(self.shared.1);
+        (lo, hi)
+    }
+}
+
+/// Two output rows of the products at once, columns `c0..n`: the rows of `b` they both
+/// need are loaded once, and the two rows' partial sums are independent dependency chains
+/// (the passes are latency-bound, see [`combine_rows`]). Each sum keeps its ascending
+/// order, so the results are those of two [`combine_rows`] calls bit for bit.
+#[inline(always)]
+fn pair_rows(a: &[f64], p: Pair, b: &[f64], n: usize, c0: usize, out: [&mut [f64]; 2]) {
+    let (lo, hi) = p.span();
+    assert!(lo < hi && hi * n <= b.len());
+    assert!(p.base[0].max(p.base[1]) + (hi - 1) * p.stride < a.len());
+    let [out0, out1] = out;
+    let (out0, out1) = (&mut out0[..n], &mut out1[..n]);
+    let mut c = c0;
+    while n - c > MAX_PAIR_BLOCK {
+        let (v0, v1) = pair_block::<MAX_PAIR_BLOCK>(a, p, b, n, c);
+        out0[c..c + MAX_PAIR_BLOCK].copy_from_slice(&v0);
+        out1[c..c + MAX_PAIR_BLOCK].copy_from_slice(&v1);
+        c += MAX_PAIR_BLOCK;
+    }
+    macro_rules! last_block {
+        ($($w:literal)*) => {
+            match n - c {
+                $($w => {
+                    let (v0, v1) = pair_block::<$w>(a, p, b, n, c);
+                    out0[c..n].copy_from_slice(&v0);
+                    out1[c..n].copy_from_slice(&v1);
+                })*
+                _ => {}
+            }
+        };
+    }
+    last_block!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
+}
+
+/// Columns `c..c + B` of [`pair_rows`].
+#[inline(always)]
+#[allow(unsafe_code)]
+fn pair_block<const B: usize>(
+    a: &[f64],
+    p: Pair,
+    b: &[f64],
+    n: usize,
+    c: usize,
+) -> ([f64; B], [f64; B]) {
+    debug_assert!(c + B <= n);
+    let (ap, bp) = (a.as_ptr(), b.as_ptr());
+    // SAFETY (both): every `j` used lies in `p.span()`, for which the caller (`pair_rows`,
+    // the only one) asserted `base + j·stride < a.len()` and `(j + 1)·n ≤ b.len()`; with
+    // `c + B ≤ n` the row slice `b[j·n + c..j·n + c + B]` is in bounds. f64 has no invalid
+    // values and `[f64; B]` the alignment of f64.
+    let coef = |r: usize, j: usize| unsafe { *ap.add(p.base[r] + j * p.stride) };
+    let row = |j: usize| unsafe { &*bp.add(j * n + c).cast::<[f64; B]>() };
+    let (mut acc0, mut acc1) = ([0.0; B], [0.0; B]);
+    if let Some(j) = p.head0 {
+        let (x, r) = (coef(0, j), row(j));
+        for t in 0..B {
+            acc0[t] += x * r[t];
+        }
+    }
+    for j in p.shared.0..p.shared.1 {
+        let (x0, x1, r) = (coef(0, j), coef(1, j), row(j));
+        for t in 0..B {
+            acc0[t] += x0 * r[t];
+            acc1[t] += x1 * r[t];
+        }
+    }
+    if let Some(j) = p.tail1 {
+        let (x, r) = (coef(1, j), row(j));
+        for t in 0..B {
+            acc1[t] += x * r[t];
+        }
+    }
+    (acc0, acc1)
+}
+
+/// Rows `i` and `i + 1` of `out` (row-major, `n` wide) as two slices.
+fn two_rows(out: &mut [f64], n: usize, i: usize) -> [&mut [f64]; 2] {
+    let (r0, r1) = out[i * n..(i + 2) * n].split_at_mut(n);
+    [r0, r1]
+}
+
+/// `d = MᵀM` (all `n × n` entries). `D_il = Σ_{k ≤ i} M_ki M_kl`, in ascending `k`. Rows
+/// go in pairs `(i, i + 1)`, `i` even (same first column, see the module docs): row `i + 1`
+/// needs the rows `k ≤ i` of `M` that row `i` needs, and one more.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
     let (m, d) = (&m[..n * n], &mut d[..n * n]);
-    for i in 0..n {
+    let mut i = 0;
+    while i < n {
         let c0 = i - i % 4;
-        combine_rows(m, i, n, i + 1, m, 0, n, c0, &mut d[i * n..(i + 1) * n]);
+        if i + 1 < n {
+            let p = Pair {
+                base: [i, i + 1],
+                stride: n,
+                shared: (0, i + 1),
+                head0: None,
+                tail1: Some(i + 1),
+            };
+            pair_rows(m, p, m, n, c0, two_rows(d, n, i));
+            i += 2;
+        } else {
+            combine_rows(m, i, n, i + 1, m, 0, n, c0, &mut d[i * n..(i + 1) * n]);
+            i += 1;
+        }
     }
-    for i in 0..n {
-        for c in 0..i - i % 4 {
-            d[i * n + c] = d[c * n + i];
+    // The lower triangle left of each row's first computed column (`i − i mod 4`) from the
+    // upper one, in 4 × 4 tiles transposed in registers (one scalar copy per entry, each
+    // with its index checks, took a third of this function's time at n = 20).
+    for g in 1..n.div_ceil(4) {
+        let r0 = 4 * g;
+        for c0 in (0..r0).step_by(4) {
+            if r0 + 4 <= n {
+                let tile: [[f64; 4]; 4] = std::array::from_fn(|t| {
+                    d[(c0 + t) * n + r0..][..4].try_into().expect("4 entries")
+                });
+                for r in 0..4 {
+                    let dst: &mut [f64; 4] =
+                        (&mut d[(r0 + r) * n + c0..][..4]).try_into().expect("4 entries");
+                    *dst = [tile[0][r], tile[1][r], tile[2][r], tile[3][r]];
+                }
+            } else {
+                for i in r0..n {
+                    for t in 0..4 {
+                        d[i * n + c0 + t] = d[(c0 + t) * n + i];
+                    }
+                }
+            }
         }
     }
 }
 
 /// `out[k·n + l] = (M D)_kl = Σ_{j ≥ k} M_kj D_jl` for `l ≥ k`, in ascending `j` (`D`
 /// symmetric). Entries of `out` below the diagonal are overwritten with meaningless values.
-#[multiversion(targets("x86_64+avx2", "x86_64+avx"))]
+/// Rows go in pairs `(k, k + 1)`, `k` even: row `k` needs the rows `j > k` of `D` that row
+/// `k + 1` needs, and row `k` first.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn tri_times_sym_upper(m: &[f64], d: &[f64], n: usize, out: &mut [f64]) {
     let (m, d, out) = (&m[..n * n], &d[..n * n], &mut out[..n * n]);
-    for k in 0..n {
+    let mut k = 0;
+    while k < n {
         let c0 = k - k % 4;
-        combine_rows(m, k * n + k, 1, n - k, d, k, n, c0, &mut out[k * n..(k + 1) * n]);
+        if k + 1 < n {
+            let p = Pair {
+                base: [k * n, (k + 1) * n],
+                stride: 1,
+                shared: (k + 1, n),
+                head0: Some(k),
+                tail1: None,
+            };
+            pair_rows(m, p, d, n, c0, two_rows(out, n, k));
+            k += 2;
+        } else {
+            combine_rows(m, k * n + k, 1, n - k, d, k, n, c0, &mut out[k * n..(k + 1) * n]);
+            k += 1;
+        }
     }
 }
 
@@ -147,7 +317,7 @@ mod tests {
     #[test]
     fn gram_and_product_equal_the_textbook_loops_bit_for_bit() {
         let mut rng = Pcg64::seed_from_u64(7);
-        for n in 1..=23 {
+        for n in (1..=23).chain([31, 32, 33, 40, 64, 70]) {
             let m = random_upper(n, &mut rng);
             let mut d = vec![f64::NAN; n * n];
             gram_upper_tri(&m, n, &mut d);

@@ -188,6 +188,7 @@ macro_rules! with_dim {
         }
     };
 }
+pub(crate) use with_dim;
 
 impl Field {
     /// A new field at `c` with metric `metric` and `n_proj` projections.

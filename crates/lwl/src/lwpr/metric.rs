@@ -3,7 +3,7 @@
 //! `γ/n Σ D_ij²`, optional IDBD learning rates (Constructive paper appendix 8.2), and the
 //! safeguards that keep a young or unlucky field from being destroyed by one step.
 
-use super::field::{Field, Trace, dot};
+use super::field::{Dim, Field, Trace, dot, with_dim};
 use super::params::LwprParams;
 use crate::kernel::Kernel;
 use serde::{Deserialize, Serialize};
@@ -155,8 +155,11 @@ impl Field {
     /// centres, so with `W = stat_w` (the mean error of the samples counted, no pressure) the
     /// gradient kept one global field on 2 seeds in 3 (nMSE 1.0). Uncapped, the same
     /// pressure makes fields narrow without bound on other data (arm7: thousands of fields).
-    fn loo_statistics(
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
+    fn loo_statistics<D: Dim>(
         &mut self,
+        d: D,
         w: f64,
         trace: &Trace,
         direction_terms: bool,
@@ -164,7 +167,7 @@ impl Field {
         steps: Steps,
         a: &mut [f64],
     ) -> CostDerivatives {
-        let n = self.c.len();
+        let n = d.n();
         let lam = self.lambda;
         let n_proj = self.proj.len();
         // Bounded and reference rules: from 0.1/(1 − λ) samples (from `n_in`, the bounded
@@ -178,7 +181,6 @@ impl Field {
             let s = trace.s[r];
             let res_r = trace.res[r];
             let e = trace.res[r + 1];
-            let z = &trace.z[r * n..(r + 1) * n];
             let p_inv = 1.0 / pj.ss;
             let h = p_inv * s * s;
             let lev = w * h;
@@ -192,12 +194,15 @@ impl Field {
             pj.e = lam * pj.e + w * e_cv * e_cv;
             pj.h = lam * pj.h + w * e_cv * s / one_minus;
             pj.r = lam * pj.r + w * w * s * s * e_cv * e_cv / one_minus;
+            // The input residuals are recorded only for the direction terms.
+            let z = if direction_terms { &trace.z[r * n..(r + 1) * n] } else { &[] };
             if direction_terms {
                 // T and C only serve the direction terms: O(n) per projection saved otherwise.
+                let (t, c) = (&mut pj.t[..n], &mut pj.c[..n]);
                 let t_coef = w * (2.0 * w * e_cv * e_cv * s * p_inv - e_cv * pj.beta) / one_minus;
                 for i in 0..n {
-                    pj.t[i] = lam * pj.t[i] + t_coef * z[i];
-                    pj.c[i] = lam * pj.c[i] + w * s * z[i];
+                    t[i] = lam * t[i] + t_coef * z[i];
+                    c[i] = lam * c[i] + w * s * z[i];
                 }
             }
             if r + 1 == n_proj {
@@ -252,9 +257,28 @@ impl Field {
         trace: &Trace,
         buf: &mut MetricScratch,
     ) {
-        let n = self.c.len();
+        // The dimension fixed at compile time for 1-4 inputs: with a diagonal metric and two
+        // projections (cross2d) the whole update is a few hundred scalar operations, and a
+        // loop of run-time length 2 costs as much in counters, checks and spills as the
+        // arithmetic it runs.
+        with_dim!(self.c.len(), d => self.update_metric_in(d, w, q, dx, p, trace, buf))
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // the dimension besides `update_metric`'s inputs
+    fn update_metric_in<D: Dim>(
+        &mut self,
+        d: D,
+        w: f64,
+        q: f64,
+        dx: &[f64],
+        p: &LwprParams,
+        trace: &Trace,
+        buf: &mut MetricScratch,
+    ) {
+        let n = d.n();
         let steps = Steps::of(p);
-        let deriv = self.loo_statistics(w, trace, p.direction_terms, p.meta, steps, &mut buf.a);
+        let deriv = self.loo_statistics(d, w, trace, p.direction_terms, p.meta, steps, &mut buf.a);
         if !p.update_d
             || !deriv.active
             || self.n_data <= 2.0 * n as f64
@@ -273,7 +297,9 @@ impl Field {
         // of 0.34 on arm7 21-D in temporal order, 5 epochs, seed 1).
         let big_w = if steps == Steps::Guarded { self.proj[0].stat_w } else { self.w_sum };
         let pen_scale = w / big_w * p.penalty / n as f64;
-        let max_step = 0.1 * self.metric.max_abs_m();
+        let diagonal = self.metric.is_diagonal();
+        let max_step =
+            0.1 * if diagonal { max_abs(&self.metric.m()[..n]) } else { self.metric.max_abs_m() };
         let rule = StepRule {
             meta: p.meta,
             meta_rate: p.meta_rate,
@@ -281,9 +307,12 @@ impl Field {
             max_growth: if steps == Steps::Reference { f64::INFINITY } else { MAX_RELATIVE_GROWTH },
             symmetric: steps == Steps::Guarded,
         };
-        if self.metric.is_diagonal() {
-            // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii².
-            let m = self.metric.m_mut();
+        if diagonal {
+            // Fused O(n) pass: ∂q/∂M_ii = 2 M_ii dx_i², ∂ΣD²/∂M_ii = 4 M_ii³, ∂²ΣD²/∂M_ii² = 12 M_ii²,
+            // then `D_ii = M_ii²` (what `Metric::refresh_d` computes).
+            let (m, d_ii) = self.metric.diagonal_mut();
+            let (m, d_ii, dx) = (&mut m[..n], &mut d_ii[..n], &dx[..n]);
+            let (alpha, meta_h) = (&mut self.alpha[..n], &mut self.meta_h[..]);
             for i in 0..n {
                 let mi = m[i];
                 let dq = 2.0 * mi * dx[i] * dx[i];
@@ -296,8 +325,9 @@ impl Field {
                 } else {
                     0.0
                 };
-                let h = if rule.meta { Some(&mut self.meta_h[i]) } else { None };
-                m[i] -= rule.step(g, g2, rule.diagonal_limit(mi), mi, &mut self.alpha[i], h);
+                let h = if rule.meta { Some(&mut meta_h[i]) } else { None };
+                m[i] -= rule.step(g, g2, rule.diagonal_limit(mi), mi, &mut alpha[i], h);
+                d_ii[i] = m[i] * m[i];
             }
         } else {
             // Full metric, learned entries k ≤ l: ∂q/∂M_kl = 2 dx_l (M dx)_k,
@@ -324,9 +354,19 @@ impl Field {
                 full_steps::<false>(self, dx, &terms, &rule, buf);
                 apply_steps(self, &buf.dq);
             }
+            self.metric.refresh_d();
         }
-        self.metric.refresh_d();
     }
+}
+
+/// Largest `|v_i|`, NaN entries skipped, 0 if there is no other: [`Metric::max_abs_m`] for a
+/// slice whose length the caller may know at compile time (a maximum is exact, so the order
+/// of the comparisons does not matter).
+///
+/// [`Metric::max_abs_m`]: crate::metric::Metric::max_abs_m
+#[inline(always)]
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |a: f64, b| a.max(b.abs()))
 }
 
 /// The scalars shared by every entry's gradient in one metric step.
@@ -684,7 +724,15 @@ mod tests {
             f.update_regression(&[x], y, w, false, &mut trace);
             let (e_old, h_old, r_old) = (f.proj[0].e, f.proj[0].h, f.proj[0].r);
             let lev = w * trace.s[0] * trace.s[0] / f.proj[0].ss;
-            let d = f.loo_statistics(w, &trace, false, false, steps, &mut a);
+            let d = f.loo_statistics(
+                super::super::field::Dynamic(1),
+                w,
+                &trace,
+                false,
+                false,
+                steps,
+                &mut a,
+            );
             let start = if steps == Steps::Guarded { 1.0 } else { loo_start(f.lambda, 1) };
             let started = f.proj[0].n_data > start;
             assert_eq!(d.active, started && lev < MAX_LEVERAGE, "update {i}");
