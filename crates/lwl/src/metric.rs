@@ -360,21 +360,29 @@ impl Metric {
     /// assert_eq!(m.max_abs_m(), 3.0);
     /// ```
     pub fn max_abs_m(&self) -> f64 {
-        // A maximum is exact, so any grouping gives the sequential fold's value: four
-        // running maxima, which the compiler vectorises (the fold is one long dependency
-        // chain, n² steps per full-metric update). `v > a` skips a NaN `v` as `max` does
-        // (`a` is never NaN) and compiles to one `maxpd`.
-        let chunks = self.m.chunks_exact(4);
-        let rest = chunks.remainder();
-        let mut acc = [0.0f64; 4];
-        for c in chunks {
-            for i in 0..4 {
-                let v = c[i].abs();
-                acc[i] = if v > acc[i] { v } else { acc[i] };
-            }
-        }
-        rest.iter().fold(acc[0].max(acc[1]).max(acc[2].max(acc[3])), |a, b| a.max(b.abs()))
+        max_abs(&self.m)
     }
+}
+
+/// Largest `|v_i|`, NaN entries skipped, 0 if there is none: [`Metric::max_abs_m`].
+///
+/// A maximum is exact, so any grouping gives the sequential fold's value: eight running
+/// maxima (one AVX-512 or two AVX2 registers; the fold is one long dependency chain, n²
+/// steps per full-metric update). `v > a` skips a NaN `v` as `max` does (`a` is never NaN)
+/// and compiles to one `maxpd`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
+fn max_abs(v: &[f64]) -> f64 {
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    let mut acc = [0.0f64; 8];
+    for c in chunks {
+        for i in 0..8 {
+            let v = c[i].abs();
+            acc[i] = if v > acc[i] { v } else { acc[i] };
+        }
+    }
+    let m = acc.iter().fold(0.0f64, |a, &b| a.max(b));
+    rest.iter().fold(m, |a, b| a.max(b.abs()))
 }
 
 /// `(M dx)_k = Σ_(l ≥ k) M_kl dx_l` of an upper-triangular row-major `M`, summed in
