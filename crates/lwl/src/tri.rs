@@ -2,35 +2,36 @@
 //! below the diagonal): `D = MᵀM` and the upper triangle of `M D`.
 //!
 //! Tight kernels written by hand: they run once per active field and update and are most
-//! of the cost of a full-metric update. Each output row is produced four columns at a time
-//! with the four partial sums held in registers (one load per multiply-add instead of a
-//! load and a store), and every sum runs in ascending order of its index, exactly as a
-//! plain dot product would, so the results do not depend on the blocking.
+//! of the cost of a full-metric update. Output rows are produced in pairs, each row's
+//! columns in as few blocks as possible with their partial sums held in registers (one
+//! load per multiply-add instead of a load and a store, one load of a shared input row for
+//! both output rows), and every sum runs in ascending order of its index, exactly as a
+//! plain dot product would, so the results do not depend on the blocking: the test
+//! compares them bit for bit with the textbook loops, at sizes that take every block width
+//! and the single-row remainder.
 //!
 //! A row starts at the multiple of four at or below its first needed column. The extra
 //! leading entries are still exact: every term they add beyond their own sum is a product
 //! with a zero of `M` below its diagonal.
 //!
 //! Both products are compiled for AVX-512, AVX2 and AVX as well and picked at run time
-//! (`multiversion`): wider registers (a block of 8 columns is one AVX-512 register instead
-//! of two), same operations in the same order (Rust never fuses a multiply and an add into
+//! (`multiversion`): wider registers (8 columns per AVX-512 register, 4 per AVX2
+//! register), same operations in the same order (Rust never fuses a multiply and an add into
 //! an FMA on its own), so the same bits on every machine.
 
 use multiversion::multiversion;
 
-/// Widest block of columns summed in one pass over `j` (8 AVX2 or 4 AVX-512 registers of
-/// partial sums).
-const MAX_BLOCK: usize = 32;
+/// Widest block of columns of a [`combine_rows`] pass.
+const MAX_BLOCK: usize = 4;
 
 /// `out[c] = Σ_j a(j) · b[(j0 + j)·n + c]` for `c ∈ c0..n`, `j ∈ 0..count`, summed in
-/// ascending `j`; `a(j) = a[a0 + j·a_stride]`.
+/// ascending `j`; `a(j) = a[a0 + j·a_stride]`: one output row alone, which the products
+/// use only for an odd `n`'s last row (at most 4 columns from its first, see the module
+/// docs); any width works.
 ///
-/// The columns go in as few blocks as possible (up to [`MAX_BLOCK`] wide, one block of the
-/// exact remaining width at the end), each a single pass over `j`: every add of a partial
-/// sum waits for the previous one (latency ≈ 4 cycles), so a pass costs `count` times that
-/// latency however many sums it carries. Blocks of 8 then 4 then 1 columns (the former
-/// layout) made a 20-wide row three such chains one after another; one 20-wide block runs
-/// them side by side.
+/// Every add of a partial sum waits for the previous one (latency ≈ 4 cycles), so a pass
+/// over `j` costs `count` times that latency however many sums it carries: the products
+/// run two rows per pass ([`pair_rows`]), each in as few blocks of columns as possible.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // one kernel serving two products with different strides
 fn combine_rows(
@@ -59,15 +60,13 @@ fn combine_rows(
         c += MAX_BLOCK;
     }
     // The last block, `n − c ∈ 1..=MAX_BLOCK` columns wide (0 only when `c0 = n`).
-    macro_rules! last_block {
-        ($($w:literal)*) => {
-            match n - c {
-                $($w => out[c..n].copy_from_slice(&block::<$w>(a, a0, a_stride, count, b, j0, n, c)),)*
-                _ => {}
-            }
-        };
+    match n - c {
+        1 => out[c..n].copy_from_slice(&block::<1>(a, a0, a_stride, count, b, j0, n, c)),
+        2 => out[c..n].copy_from_slice(&block::<2>(a, a0, a_stride, count, b, j0, n, c)),
+        3 => out[c..n].copy_from_slice(&block::<3>(a, a0, a_stride, count, b, j0, n, c)),
+        4 => out[c..n].copy_from_slice(&block::<4>(a, a0, a_stride, count, b, j0, n, c)),
+        _ => {}
     }
-    last_block!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32);
 }
 
 /// Columns `c..c + B` of [`combine_rows`], with the `B` partial sums in registers.

@@ -277,12 +277,11 @@ impl Field {
         let last = self.proj.len() - 1;
         for (r, pj) in self.proj.iter_mut().enumerate() {
             // Plain indexed loops over equal-length slices: no bounds checks, no memcpy calls.
-            let zh = &mut trace.z[r * n..(r + 1) * n];
             let (u, sz, p) = (&mut pj.u[..n], &mut pj.sz[..n], &mut pj.p[..n]);
             trace.res[r] = res;
             let wres = w * res;
             if keep_z {
-                zh.copy_from_slice(z);
+                trace.z[r * n..(r + 1) * n].copy_from_slice(z);
             }
             let (mut norm2, mut zu) = (0.0, 0.0);
             for i in 0..n {

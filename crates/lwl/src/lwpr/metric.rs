@@ -822,6 +822,74 @@ mod tests {
         assert_eq!(alpha, 1.0);
     }
 
+    /// The metric update compiled for a fixed dimension (1-4 inputs, `with_dim!`) leaves a
+    /// field exactly as the run-time-dimension code does, diagonal and full metrics, with
+    /// and without IDBD and the direction terms, under every rule set; and the diagonal `D`
+    /// it refreshes in the step loop is `Metric::refresh_d`'s.
+    #[test]
+    fn fixed_dimension_metric_updates_equal_the_run_time_dimension_ones() {
+        use super::super::field::{Dynamic, Fixed};
+        fn run<D: Dim>(d: D, diag: bool, p: &LwprParams, seed: u64) -> (Field, usize) {
+            let n = d.n();
+            let metric = crate::metric::Metric::scaled_identity(n, 2.0, diag).unwrap();
+            let mut f = Field::new(&vec![0.1; n], metric, 2, p.init_alpha, p.meta, 0.99, 1e-10);
+            let mut trace = Trace::new(n, 2);
+            let mut buf = MetricScratch::new(n, f.metric.storage_len());
+            let mut state = seed;
+            let mut rnd = || {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let (mut dx, mut moved) = (vec![0.0; n], 0);
+            for _ in 0..400 {
+                let x: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let y = (3.0 * x[0]).sin() + x.iter().sum::<f64>() + 0.05 * rnd();
+                for i in 0..n {
+                    dx[i] = x[i] - f.c[i];
+                }
+                let q = f.metric.quad(&dx);
+                let w = p.kernel.weight(q);
+                f.update_regression(&x, y, w, p.direction_terms, &mut trace);
+                let before = f.metric.clone();
+                f.update_metric_in(d, w, q, &dx, p, &trace, &mut buf);
+                moved += usize::from(f.metric != before);
+                f.anneal_lambda(0.99, 0.999);
+            }
+            (f, moved)
+        }
+        let base = LwprParams::new(1, 1).init_alpha(50.0).penalty(1e-3);
+        let variants = [
+            base.clone(),
+            base.clone().meta(true).meta_rate(100.0),
+            base.clone().meta(true).direction_terms(true).bounded_steps(true),
+            base.clone().reference_steps(true).direction_terms(true),
+        ];
+        macro_rules! compare {
+            ($n:literal) => {
+                for (v, p) in variants.iter().enumerate() {
+                    for diag in [true, false] {
+                        let seed = 10 * $n + v as u64;
+                        let (fixed, moved) = run(Fixed::<$n>, diag, p, seed);
+                        let (dynamic, _) = run(Dynamic($n), diag, p, seed);
+                        assert!(
+                            moved > 50,
+                            "n {}, variant {v}: the metric moved {moved} times",
+                            $n
+                        );
+                        assert!(fixed == dynamic, "n {}, variant {v}, diagonal {diag}", $n);
+                        let mut refreshed = fixed.metric.clone();
+                        refreshed.refresh_d();
+                        assert!(refreshed == fixed.metric, "n {}, variant {v}: D", $n);
+                    }
+                }
+            };
+        }
+        compare!(1);
+        compare!(2);
+        compare!(3);
+        compare!(4);
+    }
+
     #[test]
     fn direction_gradient_matches_finite_differences() {
         let n = 3;
