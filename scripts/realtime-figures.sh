@@ -16,7 +16,7 @@ for cores in 1 2; do
 import json, statistics, sys
 rs = [json.loads(l) for l in sys.stdin if l.strip()]
 med = lambda f: statistics.median(f(r) for r in rs)
-pct = lambda k: ' / '.join(f'{med(lambda r: r[k][p]):.0f}' for p in ('p50_us', 'p99_us', 'p999_us', 'max_us'))
+pct = lambda k: ' / '.join((f'{v:.1f}' if p == 'p50_us' else f'{v:.0f}') for p in ('p50_us', 'p99_us', 'p999_us', 'max_us') for v in [med(lambda r: r[k][p])])
 name = f\"{rs[0]['cores']} core{'s' if rs[0]['cores'] > 1 else ''}, {'lists' if rs[0]['neighbours'] else 'exhaustive'}{', FIFO' if rs[0]['rt_priority'] else ''}\"
 fields = '-'.join(str(f) for f in (min(rs[0]['fields']), max(rs[0]['fields'])))
 nbs = f\"{med(lambda r: r['mean_neighbours']):.0f}\" if rs[0]['neighbours'] else '–'
