@@ -182,16 +182,19 @@ fn block_full_with(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
         Kernel::Avx512 => unsafe { x86::block_full_avx512(x, cb, mb, q_lim) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); lengths trimmed above.
+        Kernel::Avx => unsafe { x86::block_full_avx(x, cb, mb, q_lim) },
         _ => block_full_scalar(x, cb, mb, q_lim),
     }
 }
 
-/// Whether [`block_full_quads`] runs a vector kernel on this CPU (AVX-512): without one its
-/// scalar definition is slower than a per-field loop over the fields' own `M`, which callers
-/// should then use (same bits).
+/// Whether [`block_full_quads`] runs a vector kernel on this CPU (AVX-512 or AVX): without
+/// one its scalar definition is slower than a per-field loop over the fields' own `M`, which
+/// callers should then use (same bits).
 #[inline]
 pub(crate) fn full_kernel_available() -> bool {
-    Kernel::best() == Kernel::Avx512
+    Kernel::best() != Kernel::Scalar
 }
 
 /// The definition [`block_full_quads`]' kernel follows.
@@ -441,6 +444,92 @@ mod x86 {
         // SAFETY: `out` holds 8 `f64`.
         unsafe { _mm512_storeu_pd(out.as_mut_ptr(), q) };
         (out, u32::from(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, lim)))
+    }
+
+    /// [`super::block_full_scalar`] in two registers per block (lanes 0-3 and 4-7), two rows
+    /// interleaved.
+    ///
+    /// # Safety
+    /// The CPU supports AVX; `x.len() ≤ FULL_MAX`, `cb.len() == 8 n`, `mb.len() == 8
+    /// n(n+1)/2`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn block_full_avx(
+        x: &[f64],
+        cb: &[f64],
+        mb: &[f64],
+        q_lim: f64,
+    ) -> ([f64; LANES], u32) {
+        let n = x.len();
+        let mut dxu = [std::mem::MaybeUninit::<[__m256d; 2]>::uninit(); FULL_MAX];
+        for (j, &xj) in x.iter().enumerate() {
+            let xv = _mm256_set1_pd(xj);
+            // SAFETY: `8 j + 8 ≤ cb.len()`.
+            let (c0, c1) = unsafe {
+                let p = cb.as_ptr().add(j * LANES);
+                (_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)))
+            };
+            dxu[j].write([_mm256_sub_pd(xv, c0), _mm256_sub_pd(xv, c1)]);
+        }
+        // SAFETY: entries `0..n` were written just above.
+        let dx: &[[__m256d; 2]] = unsafe { std::slice::from_raw_parts(dxu.as_ptr().cast(), n) };
+        let lim = _mm256_set1_pd(q_lim);
+        let mp = mb.as_ptr();
+        // SAFETY (every load below): entry `e < n(n+1)/2`, so `8 e + 8 ≤ mb.len()`.
+        let m_at = |e: usize, h: usize| unsafe { _mm256_loadu_pd(mp.add(e * LANES + 4 * h)) };
+        let start = |k: usize| k * n - k * k.saturating_sub(1) / 2;
+        let below = |q: &[__m256d; 2]| {
+            (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(q[0], lim))
+                | _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(q[1], lim)))
+                != 0
+        };
+        let (mut q0, mut q1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        // `acc + m·d`, rounded twice (no fused multiply-add: the scalar definition's bits).
+        let madd = |acc: __m256d, m: __m256d, d: __m256d| _mm256_add_pd(acc, _mm256_mul_pd(m, d));
+        let mut k = 0;
+        // Rows `k` and `k + 1` together, each summed from its diagonal in column order.
+        while k + 2 <= n {
+            let (e0, e1) = (start(k), start(k + 1));
+            let d = dx[k];
+            let (mut a0, mut a1) = (
+                madd(_mm256_setzero_pd(), m_at(e0, 0), d[0]),
+                madd(_mm256_setzero_pd(), m_at(e0, 1), d[1]),
+            );
+            let (mut b0, mut b1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+            for j in 1..n - k {
+                let d = dx[k + j];
+                a0 = madd(a0, m_at(e0 + j, 0), d[0]);
+                a1 = madd(a1, m_at(e0 + j, 1), d[1]);
+                b0 = madd(b0, m_at(e1 + j - 1, 0), d[0]);
+                b1 = madd(b1, m_at(e1 + j - 1, 1), d[1]);
+            }
+            q0 = _mm256_add_pd(q0, _mm256_mul_pd(a0, a0));
+            q1 = _mm256_add_pd(q1, _mm256_mul_pd(a1, a1));
+            q0 = _mm256_add_pd(q0, _mm256_mul_pd(b0, b0));
+            q1 = _mm256_add_pd(q1, _mm256_mul_pd(b1, b1));
+            k += 2;
+            if k % 4 == 0 && !below(&[q0, q1]) {
+                break;
+            }
+        }
+        if k + 1 == n {
+            let e = start(k);
+            let d = dx[k];
+            let (a0, a1) = (
+                madd(_mm256_setzero_pd(), m_at(e, 0), d[0]),
+                madd(_mm256_setzero_pd(), m_at(e, 1), d[1]),
+            );
+            q0 = _mm256_add_pd(q0, _mm256_mul_pd(a0, a0));
+            q1 = _mm256_add_pd(q1, _mm256_mul_pd(a1, a1));
+        }
+        let q = [q0, q1];
+        let mut out = [0.0f64; LANES];
+        // SAFETY: `out` holds 8 `f64`.
+        unsafe {
+            _mm256_storeu_pd(out.as_mut_ptr(), q[0]);
+            _mm256_storeu_pd(out.as_mut_ptr().add(4), q[1]);
+        }
+        let lt = |v: __m256d| _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(v, lim)) as u32;
+        (out, lt(q[0]) | (lt(q[1]) << 4))
     }
 
     /// [`super::block_quads_scalar`], two registers per block.
