@@ -35,12 +35,11 @@ pub struct OutputModel {
     /// packed row by row, in the same blocks (`[block][entry][lane]`): the screening then
     /// computes the quadratic forms of 8 fields per vector operation. Empty otherwise.
     block_m: Vec<f64>,
-    /// Above [`BLOCKED_FROM`] inputs, each field's local model as one linear function,
-    /// `[β_0, x_0, b]` (stride `2n + 1`)
-    /// with `b = Σ_r β_r ds_r/dx` ([`Field::local_slope`]): the PLS prediction
-    /// `β_0 + Σ_r β_r s_r` is linear in `x − x_0`, so a prediction needs one dot product
-    /// instead of `r` projections and deflations. Derived from the fields (not serialised),
-    /// refreshed whenever a field changes.
+    /// Above [`BLOCKED_FROM`] inputs, each field's local model as one linear function
+    /// `[a, b]` (stride `n + 1`): `b = Σ_r β_r ds_r/dx` ([`Field::local_slope`]) and `a = β_0
+    /// − b·x_0` — the PLS prediction `β_0 + Σ_r β_r s_r` is linear in `x − x_0`, so a
+    /// prediction needs one dot product instead of `r` projections and deflations. Derived
+    /// from the fields (not serialised), refreshed whenever a field changes.
     lin: Vec<f64>,
     /// Neighbour lists (disabled unless [`OutputModel::enable_neighbours`] was called; not
     /// serialised).
@@ -778,7 +777,8 @@ impl Iterator for BlockSeq<'_> {
 
 /// `Σ_i d_i (x_i − c_i)²` in dimension order, or any value `≥ q_lim` once a partial sum
 /// after a multiple of 8 dimensions reaches it (the partial sums only grow). The one
-/// definition of `q` for diagonal metrics above 6 inputs, so the exhaustive scan and the
+/// definition of `q` for diagonal metrics above 6 inputs (the block kernels of
+/// `blocks.rs` sum each lane the same way), so the exhaustive scan and the
 /// neighbour-confined path (`quad_at`) agree bit for bit. Full blocks of 8 are fixed-size
 /// arrays (unrolled, no per-element bounds checks): this is most of a lookup's cost.
 #[inline(always)]
