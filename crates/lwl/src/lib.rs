@@ -33,6 +33,7 @@ pub mod projection;
 pub mod realtime;
 pub mod rfwr;
 pub mod sim;
+mod simd;
 pub mod table;
 mod tri;
 

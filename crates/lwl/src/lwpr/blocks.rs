@@ -14,57 +14,7 @@
 /// Fields per block of the blocked layout (one AVX-512 register of `f64`).
 pub(crate) const LANES: usize = 8;
 
-/// The kernels a CPU can run, fastest first.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Kernel {
-    Avx512,
-    Avx,
-    Scalar,
-}
-
-impl Kernel {
-    /// The fastest kernel on this CPU (`std` caches the detection).
-    #[inline(always)]
-    fn best() -> Kernel {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                return Kernel::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx") {
-                return Kernel::Avx;
-            }
-        }
-        Kernel::Scalar
-    }
-
-    /// `self` if the CPU runs it, else the scalar definition (a no-op for `best()`'s pick:
-    /// this keeps the `unsafe` calls sound for any `Kernel` value).
-    #[inline(always)]
-    fn checked(self) -> Kernel {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let ok = match self {
-                Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
-                Kernel::Avx => std::arch::is_x86_feature_detected!("avx"),
-                Kernel::Scalar => true,
-            };
-            if ok {
-                return self;
-            }
-        }
-        Kernel::Scalar
-    }
-
-    /// Every kernel this CPU runs.
-    #[cfg(test)]
-    fn available() -> Vec<Kernel> {
-        [Kernel::Avx512, Kernel::Avx, Kernel::Scalar]
-            .into_iter()
-            .filter(|k| k.checked() == *k)
-            .collect()
-    }
-}
+use crate::simd::Simd as Kernel;
 
 /// `q` of the 8 fields of one block (`cb`, `db`: its `n × 8` centres and diagonal metrics,
 /// dimension by dimension) at `x`, and the mask of the lanes below `q_lim`: each lane sums
@@ -73,7 +23,7 @@ impl Kernel {
 /// so a lane below `q_lim` holds the full sum, bit for bit that of a per-field loop.
 #[inline]
 pub(crate) fn block_quads(x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> ([f64; LANES], u32) {
-    block_quads_with(Kernel::best(), x, cb, db, q_lim)
+    block_quads_with(Kernel::detect(), x, cb, db, q_lim)
 }
 
 /// [`block_quads`] with `kernel`, which the CPU must support (else the scalar definition).
@@ -90,10 +40,10 @@ fn block_quads_with(
     let (x, cb, db) = (&x[..n], &cb[..n * LANES], &db[..n * LANES]);
     match kernel {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        // SAFETY: the CPU has AVX-512F (checked by `Simd::checked`); lengths trimmed above.
         Kernel::Avx512 => unsafe { x86::block_quads_avx512(x, cb, db, q_lim) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); lengths trimmed above.
+        // SAFETY: the CPU has AVX (checked by `Simd::checked`); lengths trimmed above.
         Kernel::Avx => unsafe { x86::block_quads_avx(x, cb, db, q_lim) },
         _ => block_quads_scalar(x, cb, db, q_lim),
     }
@@ -109,7 +59,7 @@ pub(crate) fn block_quads2(
     b1: (&[f64], &[f64]),
     q_lim: f64,
 ) -> [([f64; LANES], u32); 2] {
-    block_quads2_with(Kernel::best(), x, b0, b1, q_lim)
+    block_quads2_with(Kernel::detect(), x, b0, b1, q_lim)
 }
 
 /// [`block_quads2`] with `kernel` (see [`block_quads_with`]).
@@ -129,7 +79,7 @@ fn block_quads2_with(
         ((&b0.0[..n * LANES], &b0.1[..n * LANES]), (&b1.0[..n * LANES], &b1.1[..n * LANES]));
     match kernel {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        // SAFETY: the CPU has AVX-512F (checked by `Simd::checked`); lengths trimmed above.
         Kernel::Avx512 => unsafe { x86::block_quads2_avx512(x, b0, b1, q_lim) },
         _ => [
             block_quads_with(kernel, x, b0.0, b0.1, q_lim),
@@ -160,7 +110,7 @@ pub(crate) fn block_full_quads(
     mb: &[f64],
     q_lim: f64,
 ) -> ([f64; LANES], u32) {
-    block_full_with(Kernel::best(), x, cb, mb, q_lim)
+    block_full_with(Kernel::detect(), x, cb, mb, q_lim)
 }
 
 /// [`block_full_quads`] with `kernel` (see [`block_quads_with`]).
@@ -180,10 +130,10 @@ fn block_full_with(
     let (x, cb, mb) = (&x[..n], &cb[..n * LANES], &mb[..tri_len(n) * LANES]);
     match kernel {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); lengths trimmed above.
+        // SAFETY: the CPU has AVX-512F (checked by `Simd::checked`); lengths trimmed above.
         Kernel::Avx512 => unsafe { x86::block_full_avx512(x, cb, mb, q_lim) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); lengths trimmed above.
+        // SAFETY: the CPU has AVX (checked by `Simd::checked`); lengths trimmed above.
         Kernel::Avx => unsafe { x86::block_full_avx(x, cb, mb, q_lim) },
         _ => block_full_scalar(x, cb, mb, q_lim),
     }
@@ -194,7 +144,7 @@ fn block_full_with(
 /// callers should then use (same bits).
 #[inline]
 pub(crate) fn full_kernel_available() -> bool {
-    Kernel::best() != Kernel::Scalar
+    Kernel::detect() != Kernel::Scalar
 }
 
 /// The definition [`block_full_quads`]' kernel follows.
@@ -255,7 +205,7 @@ fn block_quads_scalar(x: &[f64], cb: &[f64], db: &[f64], q_lim: f64) -> ([f64; L
 /// reduced as `((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))`.
 #[inline]
 pub(crate) fn dot8(a: &[f64], b: &[f64]) -> f64 {
-    dot8_with(Kernel::best(), a, b)
+    dot8_with(Kernel::detect(), a, b)
 }
 
 /// [`dot8`] with `kernel` (see [`block_quads_with`]).
@@ -266,10 +216,10 @@ fn dot8_with(kernel: Kernel, a: &[f64], b: &[f64]) -> f64 {
     let (a, b) = (&a[..n], &b[..n]);
     match kernel {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F (checked by `Kernel::checked`); equal lengths.
+        // SAFETY: the CPU has AVX-512F (checked by `Simd::checked`); equal lengths.
         Kernel::Avx512 => unsafe { x86::dot8_avx512(a, b) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX (checked by `Kernel::checked`); equal lengths.
+        // SAFETY: the CPU has AVX (checked by `Simd::checked`); equal lengths.
         Kernel::Avx => unsafe { x86::dot8_avx(a, b) },
         _ => reduce8(&dot8_partials(a, b)),
     }
@@ -786,7 +736,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     fn a_vector_kernel_is_used_where_the_cpu_has_one() {
         if std::arch::is_x86_feature_detected!("avx") {
-            assert_ne!(Kernel::best(), Kernel::Scalar);
+            assert_ne!(Kernel::detect(), Kernel::Scalar);
             assert!(Kernel::available().len() >= 2);
         }
     }

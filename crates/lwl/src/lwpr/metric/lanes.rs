@@ -32,33 +32,29 @@ mod avx512;
 /// `|Δ|` below which `StepRule::step` uses the cubic Taylor series of `exp(Δ)`.
 const TAYLOR_LIMIT: f64 = 0.05;
 
-/// The kernels a CPU can run, fastest first.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Kernel {
-    Avx512,
-    Avx,
-    Scalar,
+use crate::simd::Simd as Kernel;
+
+/// The fastest kernel for `n` inputs on this CPU: a row shorter than a register's lanes
+/// runs on a narrower kernel.
+fn best(n: usize) -> Kernel {
+    #[cfg(test)]
+    if tests::SCALAR_ONLY.get() {
+        return Kernel::Scalar;
+    }
+    fit(Kernel::detect(), n)
 }
 
-impl Kernel {
-    /// The fastest kernel for `n` inputs on this CPU (detection is cached by `std`).
-    fn best(n: usize) -> Kernel {
-        #[cfg(test)]
-        if tests::SCALAR_ONLY.get() {
-            return Kernel::Scalar;
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            if n >= avx512::LANES && std::arch::is_x86_feature_detected!("avx512f") {
-                return Kernel::Avx512;
-            }
-            if n >= avx::LANES && std::arch::is_x86_feature_detected!("avx") {
-                return Kernel::Avx;
-            }
-        }
-        let _ = n;
-        Kernel::Scalar
+/// `kernel`, or the next narrower one (which a CPU running `kernel` also runs) when `n` is
+/// below its lanes.
+fn fit(kernel: Kernel, n: usize) -> Kernel {
+    #[cfg(target_arch = "x86_64")]
+    match kernel {
+        Kernel::Avx512 if n >= avx512::LANES => return Kernel::Avx512,
+        Kernel::Avx512 | Kernel::Avx if n >= avx::LANES => return Kernel::Avx,
+        _ => {}
     }
+    let _ = (kernel, n);
+    Kernel::Scalar
 }
 
 /// `full_steps::<true>`, each step applied to `M` at once (the gradients need `M` before
@@ -71,7 +67,7 @@ pub(super) fn full_steps_meta(
     rule: &StepRule,
     buf: &mut MetricScratch,
 ) {
-    let kernel = Kernel::best(f.c.len());
+    let kernel = best(f.c.len());
     full_steps_with(kernel, f, dx, t, rule, buf);
 }
 
@@ -98,7 +94,7 @@ fn full_steps_with(
         }
         let rows = Rows { n, dx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
         let (alpha, meta_h) = (&mut f.alpha, &mut f.meta_h);
-        // SAFETY: `Kernel::best` picked the kernel after detecting the CPU feature it
+        // SAFETY: `best` picked the kernel after detecting the CPU feature it
         // needs (the tests call only detected kernels too).
         #[allow(unsafe_code)]
         unsafe {
@@ -204,7 +200,7 @@ mod tests {
     use std::cell::Cell;
 
     thread_local! {
-        /// Makes `Kernel::best` pick the scalar reference on this thread.
+        /// Makes `best` pick the scalar reference on this thread.
         pub(super) static SCALAR_ONLY: Cell<bool> = const { Cell::new(false) };
     }
 
@@ -291,17 +287,7 @@ mod tests {
 
     /// The kernels this CPU supports at `n` inputs.
     fn kernels(n: usize) -> Vec<Kernel> {
-        let mut out = vec![Kernel::Scalar];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if n >= avx::LANES && std::arch::is_x86_feature_detected!("avx") {
-                out.push(Kernel::Avx);
-            }
-            if n >= avx512::LANES && std::arch::is_x86_feature_detected!("avx512f") {
-                out.push(Kernel::Avx512);
-            }
-        }
-        out
+        Kernel::available().into_iter().filter(|&k| fit(k, n) == k).collect()
     }
 
     fn bits(v: &[f64]) -> Vec<u64> {
