@@ -229,6 +229,7 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
     let trials = args.trials.unwrap_or(10).max(1);
     let fixed = args.points.map(|n| n.max(1));
     let (mut test1, mut test2, mut test2_masked) = (Vec::new(), Vec::new(), Vec::new());
+    let mut test2_split: [Vec<f64>; 4] = Default::default();
     let (mut fields, mut reinit) = (Vec::new(), Vec::new());
     let mut stats: [InputStats; 6] = Default::default();
     let mut coupling = Vec::new();
@@ -268,6 +269,9 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
         // full prediction; "masked" is Test2's inputs with Test1's coefficients, i.e. what
         // the offset does through the activations alone.
         let (mut p1, mut p2, mut pm, mut target) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // split[0]: Test2's fresh irrelevant inputs without the offset; split[k]: the offset
+        // on irrelevant input k only.
+        let mut split: [Vec<f64>; 4] = Default::default();
         let mut test_inputs = Irrelevant::new();
         let use_input = [true, true, false, false, false];
         for i in 0..41 {
@@ -276,17 +280,34 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
                 let mut y = [0.0];
                 model.predict_with_inputs(&[x1, x2, 0.1, 0.0, x1], &use_input, &mut y)?;
                 p1.push(y[0]);
-                let row = test_inputs.row(x1, x2, 0.1, &mut rng);
+                // The irrelevant inputs are drawn once; the variants of Test2 add the
+                // offset to all, none or one of them (same draws, so they are comparable).
+                let fresh = test_inputs.row(x1, x2, 0.0, &mut rng);
+                let mut row = fresh;
+                for v in &mut row[2..] {
+                    *v += 0.1;
+                }
                 model.predict(&row, &mut y)?;
                 p2.push(y[0]);
                 model.predict_with_inputs(&row, &use_input, &mut y)?;
                 pm.push(y[0]);
+                for (k, p) in split.iter_mut().enumerate() {
+                    let mut r = fresh;
+                    if k > 0 {
+                        r[1 + k] += 0.1;
+                    }
+                    model.predict(&r, &mut y)?;
+                    p.push(y[0]);
+                }
                 target.push(datasets::cross(x1, x2));
             }
         }
         test1.push(lwl::metrics::nmse(&p1, &target, 1)[0]);
         test2.push(lwl::metrics::nmse(&p2, &target, 1)[0]);
         test2_masked.push(lwl::metrics::nmse(&pm, &target, 1)[0]);
+        for (acc, p) in test2_split.iter_mut().zip(&split) {
+            acc.push(lwl::metrics::nmse(p, &target, 1)[0]);
+        }
         fields.push(model.n_fields() as f64);
         reinit.push(model.stats().reinitialised as f64);
         for f in model.fields() {
@@ -326,11 +347,23 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
         "Test2 inputs, beta_0..beta_2 only (activations)", tmm, tms
     )?;
     writeln!(text, "{:>44} {:>10.2}", "Test2 / Test1", t2m / t1m)?;
+    let split_names = ["no offset", "offset on constant only", "on walk only", "on copy only"];
+    let split_stats: Vec<(f64, f64)> = test2_split.iter().map(|v| mean_sd(v)).collect();
+    for (name, (m, sd)) in split_names.iter().zip(&split_stats) {
+        writeln!(
+            text,
+            "{:>44} {:>10.4} {:>10.4}  ({:.2} x Test1)",
+            format!("Test2, {name}"),
+            m,
+            sd,
+            m / t1m
+        )?;
+    }
     writeln!(text, "{:>44} {:>10.4} {:>10.4}", "|irrelevant beta|", abs_m, abs_s)?;
     writeln!(
         text,
-        "{:>22} {:>10} {:>10} {:>10} {:>10} {:>10}",
-        "per field, input", "beta mean", "beta sd", "|beta|", "ridge r", "D_ii"
+        "{:>22} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "per field, input", "beta mean", "beta sd", "|beta|", "ridge r", "D_ii", "sd D_ii"
     )?;
     let mut per_input = Vec::new();
     for (i, s) in stats.iter().enumerate() {
@@ -338,15 +371,16 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
         let (bm, bs) = mean_sd(&s.beta);
         let babs = lwl::metrics::mean(&s.beta.iter().map(|v| v.abs()).collect::<Vec<_>>());
         let rm = mean_sd(&s.ridge).0;
-        let dm = if s.d.is_empty() { f64::NAN } else { mean_sd(&s.d).0 };
+        let (dm, dsd) = if s.d.is_empty() { (f64::NAN, f64::NAN) } else { mean_sd(&s.d) };
         writeln!(
             text,
-            "{:>22} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.1}",
-            name, bm, bs, babs, rm, dm
+            "{:>22} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.1} {:>10.1}",
+            name, bm, bs, babs, rm, dm, dsd
         )?;
         per_input.push(json!({
             "input": name, "beta_mean": bm, "beta_sd": bs, "abs_beta": babs,
             "ridge_mean": rm, "d_mean": if s.d.is_empty() { None } else { Some(dm) },
+            "d_sd": if s.d.is_empty() { None } else { Some(dsd) },
         }));
     }
     let (cm, cs) = mean_sd(&coupling);
@@ -372,6 +406,9 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
         "test1_nmse": test1,
         "test2_nmse": test2,
         "test2_masked_nmse": test2_masked,
+        "test2_split": split_names.iter().zip(&split_stats).map(|(n, (m, sd))| {
+            json!({ "variant": n, "nmse_mean": m, "nmse_sd": sd, "to_test1": m / t1m })
+        }).collect::<Vec<_>>(),
         "irrelevant_coefficients": coef_json,
         "per_input": per_input,
         "ridge_mean_per_input": stats[..5].iter().map(|s| mean_sd(&s.ridge).0).collect::<Vec<_>>(),
@@ -716,5 +753,39 @@ mod tests {
         let (t1, t2) = (s["test1_nmse"].as_f64().unwrap(), s["test2_nmse"].as_f64().unwrap());
         assert!((s["test2_to_test1"].as_f64().unwrap() - t2 / t1).abs() < 1e-12);
         assert!(s["test2_masked_nmse"].as_f64().unwrap() > 0.0);
+    }
+
+    #[test]
+    fn irrelevant_test2_split_moves_only_the_irrelevant_inputs() {
+        // Fields blind to the irrelevant inputs (tiny fixed metric along them) and with a
+        // strong fixed prior on their coefficients: no variant of Test2 may differ from
+        // Test1, which holds only if every variant offsets irrelevant inputs only.
+        let sets = [
+            ("init_d", "25,25,1e-10,1e-10,1e-10"),
+            ("update_d", "false"),
+            ("update_ridge", "false"),
+            ("init_ridge", "0.25,0.25,1e4,1e4,1e4"),
+        ];
+        let out = irrelevant(&irrelevant_args(None, 2, &sets)).unwrap().json;
+        let t1 = out["summary"]["test1_nmse"].as_f64().unwrap();
+        let split = out["test2_split"].as_array().unwrap();
+        assert_eq!(split.len(), 4);
+        for v in split.iter().chain([&out["summary"]["test2_masked_nmse"]]) {
+            let m = v.get("nmse_mean").unwrap_or(v).as_f64().unwrap();
+            assert!((m - t1).abs() < 1e-6 * t1, "{v} vs Test1 {t1}");
+        }
+        // With the default metric the fields see the offsets: each variant is its own.
+        let out = irrelevant(&irrelevant_args(None, 2, &[])).unwrap().json;
+        let split: Vec<f64> = out["test2_split"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v["nmse_mean"].as_f64().unwrap())
+            .collect();
+        for (i, a) in split.iter().enumerate() {
+            for b in &split[i + 1..] {
+                assert!(a != b, "{split:?}");
+            }
+        }
     }
 }
