@@ -248,7 +248,7 @@ impl Field {
     }
 
     #[inline(always)]
-    fn update_regression_in<D: Dim>(
+    pub(crate) fn update_regression_in<D: Dim>(
         &mut self,
         d: D,
         x: &[f64],
@@ -391,6 +391,7 @@ impl Field {
     /// Adds a projection when the newest one still reduced the error by the ratio
     /// `add_threshold` and has seen almost as many samples (99 %) as the first; returns
     /// whether it did.
+    #[inline]
     pub(crate) fn maybe_add_projection(
         &mut self,
         max_proj: usize,
@@ -410,6 +411,7 @@ impl Field {
     }
 
     /// Moves λ toward `final_lambda`.
+    #[inline]
     pub(crate) fn anneal_lambda(&mut self, tau: f64, final_lambda: f64) {
         self.lambda = tau * self.lambda + (1.0 - tau) * final_lambda;
     }

@@ -3,7 +3,7 @@
 //! `γ/n Σ D_ij²`, optional IDBD learning rates (Constructive paper appendix 8.2), and the
 //! safeguards that keep a young or unlucky field from being destroyed by one step.
 
-use super::field::{Dim, Field, Trace, dot, with_dim};
+use super::field::{Dim, Field, Trace, dot};
 use super::params::LwprParams;
 use crate::kernel::Kernel;
 use serde::{Deserialize, Serialize};
@@ -284,25 +284,14 @@ impl Field {
 
     /// Leave-one-out statistics and, if enabled and the field is old enough, one gradient
     /// step on `M`. `dx = x − c` and `q = dxᵀ D dx` for the current sample.
-    pub(crate) fn update_metric(
-        &mut self,
-        w: f64,
-        q: f64,
-        dx: &[f64],
-        p: &LwprParams,
-        trace: &Trace,
-        buf: &mut MetricScratch,
-    ) {
-        // The dimension fixed at compile time for 1-4 inputs: with a diagonal metric and two
-        // projections (cross2d) the whole update is a few hundred scalar operations, and a
-        // loop of run-time length 2 costs as much in counters, checks and spills as the
-        // arithmetic it runs.
-        with_dim!(self.c.len(), d => self.update_metric_in(d, w, q, dx, p, trace, buf))
-    }
-
+    ///
+    /// The caller passes the dimension fixed at compile time for 1-4 inputs (`with_dim!`):
+    /// with a diagonal metric and two projections (cross2d) the whole update is a few
+    /// hundred scalar operations, and a loop of run-time length 2 costs as much in counters,
+    /// checks and spills as the arithmetic it runs.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)] // the dimension besides `update_metric`'s inputs
-    fn update_metric_in<D: Dim>(
+    #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
+    pub(crate) fn update_metric_in<D: Dim>(
         &mut self,
         d: D,
         w: f64,
@@ -544,7 +533,7 @@ impl StepRule {
     /// size (`J(0.25 I) ≈ J(0.1 I) ≈ J(I)` to 1 %), so its gradient is mostly noise, and
     /// every large narrowing step was refused and halved `α` (92 of the 163 refusals of the
     /// first 30 updates on seed 1), which left one global field for good.
-    #[inline]
+    #[inline(always)]
     fn step(
         &self,
         g: f64,

@@ -5,7 +5,7 @@ use super::blocks::{
     FULL_MAX, LANES, block_full_quads, block_quads, block_quads2, dot8, full_kernel_available,
     tri_len,
 };
-use super::field::Field;
+use super::field::{Dim, Field, with_dim};
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
@@ -495,11 +495,26 @@ impl OutputModel {
         s: &mut UpdateScratch,
         hint: &mut usize,
     ) -> (f64, bool) {
+        // Compiled for each input dimension 1-4 (see `with_dim!`): the per-field regression
+        // and metric updates are then inlined here with loops of fixed length.
+        with_dim!(self.n, d => self.update_in(d, yn, p, init_metric, s, hint))
+    }
+
+    #[inline(always)]
+    fn update_in<D: Dim>(
+        &mut self,
+        d: D,
+        yn: f64,
+        p: &LwprParams,
+        init_metric: &Metric,
+        s: &mut UpdateScratch,
+        hint: &mut usize,
+    ) -> (f64, bool) {
         let q_lim = p.kernel.q_limit(p.cutoff);
         let (mut best_w, mut best_i, mut second_w, mut second_i) =
             (0.0f64, usize::MAX, 0.0f64, usize::MAX);
         let (mut sw, mut swy) = (0.0, 0.0);
-        let n = self.n;
+        let n = d.n();
         let diag = p.diag_only;
         // Find the active fields first (one tight pass over the screening arrays), then
         // update them; `active` keeps its capacity across calls.
@@ -518,20 +533,24 @@ impl OutputModel {
                 (second_w, second_i) = (w, k);
             }
             let f = &mut self.fields[k];
+            let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
             for i in 0..n {
-                s.dx[i] = s.xn[i] - f.c[i];
+                dx[i] = xn[i] - c[i];
             }
-            f.update_regression(&s.xn, yn, w, p.direction_terms, &mut s.trace);
+            f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
             if f.trustworthy {
                 sw += w;
                 swy += w * (yn - s.trace.res[f.n_used()]);
             }
-            f.update_metric(w, q, &s.dx, p, &s.trace, &mut s.metric);
+            f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
             f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
             f.anneal_lambda(p.tau_lambda, p.final_lambda);
             self.trusted[k] = f.trustworthy;
             if diag {
-                self.diags[k * n..(k + 1) * n].copy_from_slice(f.metric.d());
+                let (dst, src) = (&mut self.diags[k * n..(k + 1) * n], &f.metric.d()[..n]);
+                for i in 0..n {
+                    dst[i] = src[i];
+                }
                 self.nb.on_metric(n, k, &self.centers, &self.diags);
                 if n >= BLOCKED_FROM {
                     self.refresh_block_d(k);
