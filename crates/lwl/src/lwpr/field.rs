@@ -274,14 +274,21 @@ impl Field {
         self.n_data = lam * self.n_data + 1.0;
 
         let mut res = y - self.beta0;
-        let last = self.proj.len() - 1;
-        for (r, pj) in self.proj.iter_mut().enumerate() {
+        let n_proj = self.proj.len();
+        // The trace's slots zipped with the projections: no index checks inside the loop.
+        let (t_res, t_s) = (&mut trace.res[..n_proj + 1], &mut trace.s[..n_proj]);
+        let (t_last, t_res) = t_res.split_last_mut().expect("n_proj + 1 ≥ 1 slots");
+        let t_z = if keep_z { &mut trace.z[..n_proj * n] } else { &mut [] };
+        let mut t_z = t_z.chunks_exact_mut(n.max(1));
+        for ((pj, t_res), t_s) in self.proj.iter_mut().zip(t_res).zip(t_s) {
             // Plain indexed loops over equal-length slices: no bounds checks, no memcpy calls.
             let (u, sz, p) = (&mut pj.u[..n], &mut pj.sz[..n], &mut pj.p[..n]);
-            trace.res[r] = res;
+            *t_res = res;
             let wres = w * res;
-            if keep_z {
-                trace.z[r * n..(r + 1) * n].copy_from_slice(z);
+            if let Some(t_z) = t_z.next() {
+                for i in 0..n {
+                    t_z[i] = z[i];
+                }
             }
             let (mut norm2, mut zu) = (0.0, 0.0);
             for i in 0..n {
@@ -307,10 +314,10 @@ impl Field {
             }
             pj.w_sum = lam * pj.w_sum + w;
             pj.n_data = lam * pj.n_data + 1.0;
-            trace.s[r] = s;
+            *t_s = s;
             res = res_next;
         }
-        trace.res[last + 1] = res;
+        *t_last = res;
         self.trustworthy = self.n_data > 2.0 * n as f64;
     }
 
