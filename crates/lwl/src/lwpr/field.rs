@@ -286,9 +286,7 @@ impl Field {
             *t_res = res;
             let wres = w * res;
             if let Some(t_z) = t_z.next() {
-                for i in 0..n {
-                    t_z[i] = z[i];
-                }
+                t_z.copy_from_slice(z);
             }
             let (mut norm2, mut zu) = (0.0, 0.0);
             for i in 0..n {

@@ -547,10 +547,8 @@ impl OutputModel {
             f.anneal_lambda(p.tau_lambda, p.final_lambda);
             self.trusted[k] = f.trustworthy;
             if diag {
-                let (dst, src) = (&mut self.diags[k * n..(k + 1) * n], &f.metric.d()[..n]);
-                for i in 0..n {
-                    dst[i] = src[i];
-                }
+                // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
+                self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
                 self.nb.on_metric(n, k, &self.centers, &self.diags);
                 if n >= BLOCKED_FROM {
                     self.refresh_block_d(k);
