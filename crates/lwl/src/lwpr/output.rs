@@ -936,6 +936,45 @@ mod tests {
         assert_eq!(out.centers, vec![0.0, 1.27, 10.0]);
     }
 
+    /// The update compiled for a fixed dimension (1-4 inputs, `with_dim!`) learns bit for
+    /// bit what the one with the run-time dimension learns: diagonal and full metrics, with
+    /// and without IDBD (and the direction terms), fields created, updated and pruned.
+    #[test]
+    fn fixed_dimension_updates_equal_the_run_time_dimension_ones() {
+        use super::super::field::Dynamic;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        for n in 1..=4 {
+            for (diag, meta) in [(true, false), (true, true), (false, true)] {
+                let p = LwprParams::new(n, 1)
+                    .init_d(50.0)
+                    .init_alpha(100.0)
+                    .w_gen(0.3)
+                    .w_prune(0.7)
+                    .diag_only(diag)
+                    .meta(meta)
+                    .direction_terms(meta);
+                let init = p.initial_metric().unwrap();
+                let (mut fixed, mut dynamic) = (OutputModel::new(n), OutputModel::new(n));
+                let (mut s1, mut s2) = (scratch(&p), scratch(&p));
+                for _ in 0..1500 {
+                    let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let y = (6.0 * x[0]).sin() + x.iter().sum::<f64>();
+                    s1.xn.copy_from_slice(&x);
+                    s2.xn.copy_from_slice(&x);
+                    let a = fixed.update(y, &p, &init, &mut s1, &mut { NO_HINT }).0;
+                    let b =
+                        dynamic.update_in(Dynamic(n), y, &p, &init, &mut s2, &mut { NO_HINT }).0;
+                    assert_eq!(a.to_bits(), b.to_bits(), "n = {n}, diag {diag}, meta {meta}");
+                }
+                let bits = |o: &OutputModel| serde_json::to_string(&o.fields).unwrap();
+                assert_eq!(bits(&fixed), bits(&dynamic), "n = {n}, diag {diag}, meta {meta}");
+                assert!(fixed.fields.len() > 1, "n = {n}: {} fields", fixed.fields.len());
+                assert!(fixed.derived_consistent());
+            }
+        }
+    }
+
     #[test]
     fn of_two_fields_activated_above_w_prune_the_smaller_one_goes() {
         let p = LwprParams::new(1, 1).init_d(1.0).w_gen(0.2).w_prune(0.6).update_d(false);
