@@ -72,7 +72,7 @@ fn main() {
         fingerprint("2d ref full", full(ref2()), CrossDim::D2, 500, 20);
         fingerprint("2d ref_steps", ref2().reference_steps(true), CrossDim::D2, 500, 20);
         fingerprint("2d bounded", ref2().bounded_steps(true), CrossDim::D2, 500, 20);
-        fingerprint("2d no dir terms", ref2().direction_terms(false), CrossDim::D2, 500, 20);
+        fingerprint("2d direction terms", ref2().direction_terms(true), CrossDim::D2, 500, 20);
         let ref10 = || full(LwprParams::new(10, 1).init_d(0.25).init_alpha(250.0).w_gen(0.2));
         let ref10 = || ref10().meta_rate(250.0).w_prune(0.7);
         fingerprint("10d ref_steps", ref10().reference_steps(true), CrossDim::D10, 20_000, 1);
