@@ -5,7 +5,7 @@ use super::blocks::{
     FULL_MAX, LANES, block_full_quads, block_quads, block_quads2, dot8, full_kernel_available,
     tri_len,
 };
-use super::field::Field;
+use super::field::{Dim, Field, with_dim};
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
@@ -495,11 +495,26 @@ impl OutputModel {
         s: &mut UpdateScratch,
         hint: &mut usize,
     ) -> (f64, bool) {
+        // Compiled for each input dimension 1-4 (see `with_dim!`): the per-field regression
+        // and metric updates are then inlined here with loops of fixed length.
+        with_dim!(self.n, d => self.update_in(d, yn, p, init_metric, s, hint))
+    }
+
+    #[inline(always)]
+    fn update_in<D: Dim>(
+        &mut self,
+        d: D,
+        yn: f64,
+        p: &LwprParams,
+        init_metric: &Metric,
+        s: &mut UpdateScratch,
+        hint: &mut usize,
+    ) -> (f64, bool) {
         let q_lim = p.kernel.q_limit(p.cutoff);
         let (mut best_w, mut best_i, mut second_w, mut second_i) =
             (0.0f64, usize::MAX, 0.0f64, usize::MAX);
         let (mut sw, mut swy) = (0.0, 0.0);
-        let n = self.n;
+        let n = d.n();
         let diag = p.diag_only;
         // Find the active fields first (one tight pass over the screening arrays), then
         // update them; `active` keeps its capacity across calls.
@@ -518,20 +533,22 @@ impl OutputModel {
                 (second_w, second_i) = (w, k);
             }
             let f = &mut self.fields[k];
+            let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
             for i in 0..n {
-                s.dx[i] = s.xn[i] - f.c[i];
+                dx[i] = xn[i] - c[i];
             }
-            f.update_regression(&s.xn, yn, w, p.direction_terms, &mut s.trace);
+            f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
             if f.trustworthy {
                 sw += w;
                 swy += w * (yn - s.trace.res[f.n_used()]);
             }
-            f.update_metric(w, q, &s.dx, p, &s.trace, &mut s.metric);
+            f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
             f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
             f.anneal_lambda(p.tau_lambda, p.final_lambda);
             self.trusted[k] = f.trustworthy;
             if diag {
-                self.diags[k * n..(k + 1) * n].copy_from_slice(f.metric.d());
+                // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
+                self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
                 self.nb.on_metric(n, k, &self.centers, &self.diags);
                 if n >= BLOCKED_FROM {
                     self.refresh_block_d(k);
@@ -917,6 +934,45 @@ mod tests {
         assert_eq!(out.fields.len(), 3);
         assert_eq!(out.fields[2].metric.d(), &[1.0]);
         assert_eq!(out.centers, vec![0.0, 1.27, 10.0]);
+    }
+
+    /// The update compiled for a fixed dimension (1-4 inputs, `with_dim!`) learns bit for
+    /// bit what the one with the run-time dimension learns: diagonal and full metrics, with
+    /// and without IDBD (and the direction terms), fields created, updated and pruned.
+    #[test]
+    fn fixed_dimension_updates_equal_the_run_time_dimension_ones() {
+        use super::super::field::Dynamic;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        for n in 1..=4 {
+            for (diag, meta) in [(true, false), (true, true), (false, true)] {
+                let p = LwprParams::new(n, 1)
+                    .init_d(50.0)
+                    .init_alpha(100.0)
+                    .w_gen(0.3)
+                    .w_prune(0.7)
+                    .diag_only(diag)
+                    .meta(meta)
+                    .direction_terms(meta);
+                let init = p.initial_metric().unwrap();
+                let (mut fixed, mut dynamic) = (OutputModel::new(n), OutputModel::new(n));
+                let (mut s1, mut s2) = (scratch(&p), scratch(&p));
+                for _ in 0..1500 {
+                    let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let y = (6.0 * x[0]).sin() + x.iter().sum::<f64>();
+                    s1.xn.copy_from_slice(&x);
+                    s2.xn.copy_from_slice(&x);
+                    let a = fixed.update(y, &p, &init, &mut s1, &mut { NO_HINT }).0;
+                    let b =
+                        dynamic.update_in(Dynamic(n), y, &p, &init, &mut s2, &mut { NO_HINT }).0;
+                    assert_eq!(a.to_bits(), b.to_bits(), "n = {n}, diag {diag}, meta {meta}");
+                }
+                let bits = |o: &OutputModel| serde_json::to_string(&o.fields).unwrap();
+                assert_eq!(bits(&fixed), bits(&dynamic), "n = {n}, diag {diag}, meta {meta}");
+                assert!(fixed.fields.len() > 1, "n = {n}: {} fields", fixed.fields.len());
+                assert!(fixed.derived_consistent());
+            }
+        }
     }
 
     #[test]
