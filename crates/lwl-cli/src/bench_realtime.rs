@@ -247,7 +247,7 @@ fn realtime_priority(_priority: i32) -> i32 {
 }
 
 fn median_clone_ms(m: &Lwpr) -> f64 {
-    let mut t: Vec<f64> = (0..5)
+    let t: Vec<f64> = (0..5)
         .map(|_| {
             let s = Instant::now();
             let c = m.clone();
@@ -256,8 +256,7 @@ fn median_clone_ms(m: &Lwpr) -> f64 {
             e
         })
         .collect();
-    t.sort_by(f64::total_cmp);
-    t[2]
+    lwl::metrics::median(&t)
 }
 
 /// Runs the benchmark.

@@ -56,11 +56,6 @@ fn fingerprint(name: &str, params: LwprParams, dim: CrossDim, points: usize, epo
     );
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let opt = |k: &str| args.iter().position(|a| a == k).and_then(|i| args.get(i + 1)).cloned();
@@ -73,8 +68,10 @@ fn main() {
         fingerprint("2d ref_steps", ref2().reference_steps(true), CrossDim::D2, 500, 20);
         fingerprint("2d bounded", ref2().bounded_steps(true), CrossDim::D2, 500, 20);
         fingerprint("2d direction terms", ref2().direction_terms(true), CrossDim::D2, 500, 20);
-        let ref10 = || full(LwprParams::new(10, 1).init_d(0.25).init_alpha(250.0).w_gen(0.2));
-        let ref10 = || ref10().meta_rate(250.0).w_prune(0.7);
+        let ref10 = || {
+            let p = LwprParams::new(10, 1).init_d(0.25).init_alpha(250.0).w_gen(0.2);
+            full(p).meta_rate(250.0).w_prune(0.7)
+        };
         fingerprint("10d ref_steps", ref10().reference_steps(true), CrossDim::D10, 20_000, 1);
         fingerprint("10d diag", ref10().diag_only(true), CrossDim::D10, 20_000, 1);
         return;
@@ -95,9 +92,12 @@ fn main() {
         }
     }
     if !a.is_empty() {
-        println!("cross2d 500x20: {:.3} us/update (median of {reps})", median(a));
+        println!("cross2d 500x20: {:.3} us/update (median of {reps})", lwl::metrics::median(&a));
     }
     if !b.is_empty() {
-        println!("cross2d stream 100k: {:.3} us/update (median of {reps})", median(b));
+        println!(
+            "cross2d stream 100k: {:.3} us/update (median of {reps})",
+            lwl::metrics::median(&b)
+        );
     }
 }

@@ -48,11 +48,6 @@ fn calibrate(m: &mut Lwr, queries: &[f64], d: usize, target: f64) -> f64 {
     (0.5 * (lo + hi)).exp2()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn time_single(m: &Lwr, queries: &[f64], d: usize, brute: bool) -> f64 {
     let mut y = [0.0];
     let reps: Vec<f64> = (0..3)
@@ -68,7 +63,7 @@ fn time_single(m: &Lwr, queries: &[f64], d: usize, brute: bool) -> f64 {
             t.elapsed().as_secs_f64() * 1e6 / (queries.len() / d) as f64
         })
         .collect();
-    median(reps)
+    lwl::metrics::median(&reps)
 }
 
 fn time_batch(m: &Lwr, queries: &[f64], d: usize) -> f64 {
@@ -80,7 +75,7 @@ fn time_batch(m: &Lwr, queries: &[f64], d: usize) -> f64 {
             t.elapsed().as_secs_f64() * 1e6 / ys.len() as f64
         })
         .collect();
-    median(reps)
+    lwl::metrics::median(&reps)
 }
 
 /// The value after `--name`, if given.

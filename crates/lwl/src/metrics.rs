@@ -32,3 +32,27 @@ pub fn nmse(pred: &[f64], target: &[f64], n_out: usize) -> Vec<f64> {
 pub fn mean(v: &[f64]) -> f64 {
     if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
 }
+
+/// Median (the upper one of an even count; NaN for an empty slice), NaNs ordered last.
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s.get(s.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median;
+
+    #[test]
+    fn median_is_the_middle_of_the_sorted_values() {
+        // By counting: the median has at most half the values below it and above it.
+        let v = [3.0, -1.0, 7.5, 2.0, 2.0, 10.0, 0.5];
+        let m = median(&v);
+        assert_eq!(m, 2.0);
+        assert!(v.iter().filter(|&&x| x < m).count() <= v.len() / 2);
+        assert!(v.iter().filter(|&&x| x > m).count() <= v.len() / 2);
+        assert_eq!(median(&[4.0, 1.0]), 4.0);
+        assert!(median(&[]).is_nan());
+    }
+}
