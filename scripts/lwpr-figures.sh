@@ -12,8 +12,9 @@ r=json.load(sys.stdin)
 print(' '.join(sys.argv[1:]), '| nMSE', round(r['nmse_mean'],4), [round(v,3) for v in r['nmse']] if len(r['nmse'])>1 else '', '| fields', r['n_rfs'], '| proj', round(r['mean_projections'],2), '| us/update', round(r['update_us'],2), '| us/predict', round(r['predict_us'],2))
 " "$@"; }
 REF2="--set init_d=50 --set init_alpha=250 --set w_gen=0.2"
-RS="--set reference_steps=true"
-BS="--set bounded_steps=true"
+# The default rules are the reference library's (`steps=reference`); the other two rule sets:
+GS="--set steps=guarded"
+BS="--set steps=bounded"
 OURS2="--set init_d=50 --set init_alpha=250 --set w_gen=0.3 --set init_lambda=0.99 --set kernel=bisquare"
 REF10="--set init_d=0.25 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set meta_rate=250 --set w_prune=0.7"
 OURS10="--set init_d=50 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7"
@@ -24,33 +25,39 @@ sections=${*:-cross arm latency}
 for section in $sections; do
   case $section in
     cross)
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 --json | summary "cross2d 500x20 ref seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $OURS2 --json | summary "cross2d 500x20 ours seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 --json | summary "cross2d stream ref seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 --json | summary "cross2d stream ours seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $RS --json | summary "cross2d 500x20 ref+reference_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $BS --json | summary "cross2d 500x20 ref+bounded_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $RS --json | summary "cross2d stream ref+reference_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $BS --json | summary "cross2d stream ref+bounded_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 --json | summary "cross10d ref seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 --json | summary "cross20d ref seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $RS --json | summary "cross10d ref+reference_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $BS --json | summary "cross10d ref+bounded_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $RS --json | summary "cross20d ref+reference_steps seed $s"; done
-      for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $BS --json | summary "cross20d ref+bounded_steps seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 --json | summary "cross10d ours seed $s"; done
-      for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 --json | summary "cross20d ours seed $s"; done
+      for rules in "" "$GS" "$BS"; do
+        name="ref${rules:+ + ${rules#--set }}"
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $rules --json | summary "cross2d 500x20 $name seed $s"; done
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $rules --json | summary "cross2d stream $name seed $s"; done
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $rules --json | summary "cross10d $name seed $s"; done
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $rules --json | summary "cross20d $name seed $s"; done
+      done
+      for rules in "" "$GS" "$BS"; do
+        name="ours${rules:+ + ${rules#--set }}"
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $OURS2 $rules --json | summary "cross2d 500x20 $name seed $s"; done
+        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $OURS2 $rules --json | summary "cross2d stream $name seed $s"; done
+        for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $OURS10 $rules --json | summary "cross10d $name seed $s"; done
+        for s in 1 2 3; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $OURS20 $rules --json | summary "cross20d $name seed $s"; done
+      done
       ;;
     arm)
-      $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 $ARMSET --json | summary "arm7 21-D shuffle 1 epoch"
-      $LWL eval --algo lwpr $ARM --epochs 1 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 1 epoch"
-      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 $ARMSET --json | summary "arm7 21-D shuffle 5 epochs"
-      $LWL eval --algo lwpr $ARM --epochs 5 --order temporal --seed 1 $ARMSET --json | summary "arm7 21-D temporal 5 epochs"
-      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 --set init_d=0.1 --set init_alpha=1000 --json | summary "arm7 50-D shuffle 5 epochs, init_d 0.1"
-      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=10 --json | summary "arm7 21-D shuffle 5 epochs, init_d 0.2, init_alpha 10"
-      # Faithfulness check: the reference library's own best settings, its rules.
-      $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 --set init_d=0.2 --set init_alpha=1 $RS --json | summary "arm7 21-D shuffle 1 epoch, library settings, reference_steps"
-      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=1 $RS --json | summary "arm7 21-D shuffle 5 epochs, library settings, reference_steps"
+      for rules in "$GS" "$BS" ""; do
+        name="${rules:+${rules#--set }}"; name="${name:-steps=reference}"
+        $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 $ARMSET $rules --json | summary "arm7 21-D shuffle 1 epoch, $name"
+        $LWL eval --algo lwpr $ARM --epochs 1 --order temporal --seed 1 $ARMSET $rules --json | summary "arm7 21-D temporal 1 epoch, $name"
+        $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 $ARMSET $rules --json | summary "arm7 21-D shuffle 5 epochs, $name"
+        $LWL eval --algo lwpr $ARM --epochs 5 --order temporal --seed 1 $ARMSET $rules --json | summary "arm7 21-D temporal 5 epochs, $name"
+      done
+      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 --set init_d=0.1 --set init_alpha=1000 $GS --json | summary "arm7 50-D shuffle 5 epochs, init_d 0.1, guarded"
+      $LWL eval --algo lwpr $ARM --epochs 5 --irrelevant 29 --seed 1 --set init_d=0.1 --set init_alpha=1000 $BS --json | summary "arm7 50-D shuffle 5 epochs, init_d 0.1, bounded"
+      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=10 $BS --json | summary "arm7 21-D shuffle 5 epochs, init_d 0.2, init_alpha 10, bounded"
+      # The reference library's own best settings (init_d 0.2, init_alpha 1), each rule set.
+      for rules in "" "$GS" "$BS"; do
+        name="${rules:+${rules#--set }}"; name="${name:-steps=reference}"
+        $LWL eval --algo lwpr $ARM --epochs 1 --seed 1 --set init_d=0.2 --set init_alpha=1 $rules --json | summary "arm7 21-D shuffle 1 epoch, library settings, $name"
+        $LWL eval --algo lwpr $ARM --epochs 1 --order temporal --seed 1 --set init_d=0.2 --set init_alpha=1 $rules --json | summary "arm7 21-D temporal 1 epoch, library settings, $name"
+      done
+      $LWL eval --algo lwpr $ARM --epochs 5 --seed 1 --set init_d=0.2 --set init_alpha=1 --json | summary "arm7 21-D shuffle 5 epochs, library settings, steps=reference"
       ;;
     latency)
       $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed 1 $OURS20 --latency 10000 --json | python3 -c "import json,sys; r=json.load(sys.stdin); print('cross20d latency (µs):', json.dumps(r['latency']))"

@@ -3,8 +3,9 @@
 //! neighbour-confined calls as the number of fields grows.
 
 use anyhow::{Context, Result, bail};
+use lwl::lwpr::{Cursor, Steps};
 use lwl::realtime::Publisher;
-use lwl::{Lwpr, LwprParams, Table, lwpr::Cursor};
+use lwl::{Lwpr, LwprParams, Table};
 use serde::Serialize;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -200,7 +201,9 @@ const ARM7_INIT_D: f64 = 0.5;
 /// `init_alpha` of the arm7 model.
 const ARM7_INIT_ALPHA: f64 = 1000.0;
 
-/// The arm7 model: 21 inputs and 7 outputs normalised by their training std.
+/// The arm7 model: 21 inputs and 7 outputs normalised by their training std, with the
+/// guarded metric-step rules, the choice for a robot's data in temporal order (README,
+/// "Which rules"; the reference rules grow 2-3× the fields there).
 fn arm7_model(s: &Stream, init_d: f64, init_alpha: f64, w_gen: f64) -> Result<Lwpr> {
     let norm_in = lwl::norm::column_std(&s.x, 21);
     let norm_out = lwl::norm::column_std(&s.y, 7);
@@ -208,6 +211,7 @@ fn arm7_model(s: &Stream, init_d: f64, init_alpha: f64, w_gen: f64) -> Result<Lw
         .init_d(init_d)
         .init_alpha(init_alpha)
         .w_gen(w_gen)
+        .steps(Steps::Guarded)
         .norm_in(norm_in)
         .norm_out(norm_out)
         .build()?)
@@ -521,7 +525,8 @@ fn growth(args: &GrowthArgs) -> Result<()> {
         "cross20d" => {
             let mut b = lwl::datasets::CrossBenchmark::new(lwl::datasets::CrossDim::D20, args.seed);
             let d = b.training(args.points.max(1));
-            let m = LwprParams::new(20, 1).init_d(50.0).init_alpha(250.0).w_gen(0.2).build()?;
+            let p = LwprParams::new(20, 1).init_d(50.0).init_alpha(250.0).w_gen(0.2);
+            let m = p.steps(Steps::Guarded).build()?;
             (d.x, d.y, 20, 1, m)
         }
         other => bail!("unknown dataset {other:?} (arm7 or cross20d)"),

@@ -14,7 +14,7 @@
 //! q̈_d)`.
 
 use anyhow::{Result, bail};
-use lwl::lwpr::Cursor;
+use lwl::lwpr::{Cursor, Steps};
 use lwl::sim::arm2::{Arm2, State};
 use lwl::{Learner, Lwpr, LwprParams};
 use serde::Serialize;
@@ -113,10 +113,13 @@ const NORM_OUT: [f64; 2] = [3.0, 1.0];
 fn build(args: &Figure8Args) -> Result<Model> {
     match args.algo.as_str() {
         "lwpr" => {
+            // The guarded metric-step rules: an arm learning online sees its data in
+            // temporal order (README, "Which rules").
             let mut p = LwprParams::new(6, 2)
                 .init_d(15.0)
                 .init_alpha(100.0)
                 .w_gen(0.2)
+                .steps(Steps::Guarded)
                 .norm_in(NORM_IN.to_vec())
                 .norm_out(NORM_OUT.to_vec());
             for (k, v) in &args.sets {

@@ -69,8 +69,7 @@ impl PyLearner for Lwpr {
             ("cutoff", Float(p.cutoff)),
             ("max_projections", Int(p.max_projections)),
             ("direction_terms", Bool(p.direction_terms)),
-            ("bounded_steps", Bool(p.bounded_steps)),
-            ("reference_steps", Bool(p.reference_steps)),
+            ("steps", Text(p.step_rules().name().into())),
             ("norm_in", List(p.norm_in.clone())),
             ("norm_out", List(p.norm_out.clone())),
         ]

@@ -10,6 +10,7 @@
 //! hashes: equal models bit for bit). `--only 500|stream` times one protocol (for callgrind).
 
 use lwl::datasets::{CrossBenchmark, CrossDim, Dataset};
+use lwl::lwpr::Steps;
 use lwl::{Lwpr, LwprParams};
 use std::hint::black_box;
 use std::time::Instant;
@@ -65,14 +66,14 @@ fn main() {
         fingerprint("2d ref stream", ref2(), CrossDim::D2, 100_000, 1);
         fingerprint("2d ref meta", ref2().meta(true), CrossDim::D2, 500, 20);
         fingerprint("2d ref full", full(ref2()), CrossDim::D2, 500, 20);
-        fingerprint("2d ref_steps", ref2().reference_steps(true), CrossDim::D2, 500, 20);
-        fingerprint("2d bounded", ref2().bounded_steps(true), CrossDim::D2, 500, 20);
+        fingerprint("2d guarded", ref2().steps(Steps::Guarded), CrossDim::D2, 500, 20);
+        fingerprint("2d bounded", ref2().steps(Steps::Bounded), CrossDim::D2, 500, 20);
         fingerprint("2d direction terms", ref2().direction_terms(true), CrossDim::D2, 500, 20);
         let ref10 = || {
             let p = LwprParams::new(10, 1).init_d(0.25).init_alpha(250.0).w_gen(0.2);
             full(p).meta_rate(250.0).w_prune(0.7)
         };
-        fingerprint("10d ref_steps", ref10().reference_steps(true), CrossDim::D10, 20_000, 1);
+        fingerprint("10d ref", ref10(), CrossDim::D10, 20_000, 1);
         fingerprint("10d diag", ref10().diag_only(true), CrossDim::D10, 20_000, 1);
         return;
     }

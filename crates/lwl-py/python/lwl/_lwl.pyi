@@ -38,8 +38,7 @@ class LWPR:
     cutoff: float
     max_projections: int
     direction_terms: bool
-    bounded_steps: bool
-    reference_steps: bool
+    steps: Literal["reference", "guarded", "bounded"]
     norm_in: list[float]
     norm_out: list[float]
 
@@ -66,8 +65,7 @@ class LWPR:
         cutoff: float = ...,
         max_projections: int = ...,
         direction_terms: bool = ...,
-        bounded_steps: bool = ...,
-        reference_steps: bool = ...,
+        steps: Literal["reference", "guarded", "bounded"] = ...,
         norm_in: Union[float, Sequence[float], _ArrayLike] = ...,
         norm_out: Union[float, Sequence[float], _ArrayLike] = ...,
     ) -> "LWPR":

@@ -196,8 +196,7 @@ class LWPRRegressor(_IncrementalRegressor):
         cutoff: float = 0.001,
         max_projections: Optional[int] = None,
         direction_terms: bool = False,
-        bounded_steps: bool = False,
-        reference_steps: bool = False,
+        steps: str = "reference",
         norm_in: Union[float, Sequence[float], None] = None,
         norm_out: Union[float, Sequence[float], None] = None,
         normalize: bool = True,
@@ -223,8 +222,7 @@ class LWPRRegressor(_IncrementalRegressor):
         self.cutoff = cutoff
         self.max_projections = max_projections
         self.direction_terms = direction_terms
-        self.bounded_steps = bounded_steps
-        self.reference_steps = reference_steps
+        self.steps = steps
         self.norm_in = norm_in
         self.norm_out = norm_out
         self.normalize = normalize

@@ -55,21 +55,24 @@ const LOO_START_FRACTION: f64 = 0.1;
 /// and at 0.15 cross20d seed 2 keeps one global field (nMSE 1.0).
 const MAX_UNCOUNTED_WEIGHT: f64 = 0.3;
 
-/// Which rule set the metric steps follow: [`LwprParams::bounded_steps`] and
-/// [`LwprParams::reference_steps`] (which wins).
+/// Which rule set the metric steps follow (the `steps` parameter, [`LwprParams::steps`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Steps {
-    /// The default: any step larger than `0.1·max|M|` (diagonal entries: 30 % of
-    /// themselves) is refused, `J = E/stat_w`, statistics from `n_in` samples.
+pub enum Steps {
+    /// `guarded`: any step larger than `0.1·max|M|` (diagonal entries: 30 % of themselves)
+    /// is refused and halves the learning rate, `J = E/stat_w`, statistics from `n_in`
+    /// samples. Fewer fields and better on robot data in temporal order; a field created
+    /// wider than the data may stay so.
     Guarded,
-    /// Narrowing steps bounded at 30 % growth, the uncounted weight in `W` capped at 30 %.
+    /// `bounded`: narrowing steps bounded at 30 % growth, the uncounted weight in `W`
+    /// capped at 30 %. Better on shuffled data.
     Bounded,
-    /// The reference library's rules, unbounded.
+    /// `reference` (the default): the reference library's rules, unbounded.
     Reference,
 }
 
 impl Steps {
-    pub(crate) fn of(p: &LwprParams) -> Steps {
+    /// The rule set of `p`.
+    pub fn of(p: &LwprParams) -> Steps {
         if p.reference_steps {
             Steps::Reference
         } else if p.bounded_steps {
@@ -77,6 +80,20 @@ impl Steps {
         } else {
             Steps::Guarded
         }
+    }
+
+    /// The name the `steps` key takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Steps::Guarded => "guarded",
+            Steps::Bounded => "bounded",
+            Steps::Reference => "reference",
+        }
+    }
+
+    /// The rule set named `s` (`reference`, `guarded` or `bounded`).
+    pub fn parse(s: &str) -> Option<Steps> {
+        [Steps::Reference, Steps::Guarded, Steps::Bounded].into_iter().find(|r| r.name() == s)
     }
 
     /// Largest change of an IDBD log learning rate `ln α` in one update: ±0.1 with the
@@ -874,13 +891,22 @@ mod tests {
     #[test]
     fn the_rule_set_follows_the_parameters() {
         let p = LwprParams::new(2, 1);
-        assert_eq!(Steps::of(&p), Steps::Guarded);
-        assert_eq!(Steps::of(&p.clone().bounded_steps(true)), Steps::Bounded);
-        assert_eq!(
-            Steps::of(&p.clone().bounded_steps(true).reference_steps(true)),
-            Steps::Reference
-        );
-        assert_eq!(Steps::of(&p.reference_steps(true)), Steps::Reference);
+        assert_eq!(Steps::of(&p), Steps::Reference, "the default is the reference's rules");
+        for s in [Steps::Guarded, Steps::Bounded, Steps::Reference] {
+            assert_eq!(Steps::of(&p.clone().steps(s)), s);
+            assert_eq!(Steps::parse(s.name()), Some(s));
+            let mut q = p.clone();
+            crate::learner::ParamText::set_text(&mut q, "steps", s.name()).unwrap();
+            assert_eq!(q.step_rules(), s);
+        }
+        assert_eq!(Steps::parse("unbounded"), None);
+        // Files written before the flags existed lack both: they load as guarded.
+        let mut old = serde_json::to_value(&p).unwrap();
+        let map = old.as_object_mut().unwrap();
+        map.remove("bounded_steps");
+        map.remove("reference_steps");
+        let old: LwprParams = serde_json::from_value(old).unwrap();
+        assert_eq!(old.step_rules(), Steps::Guarded);
     }
 
     #[test]
@@ -940,8 +966,8 @@ mod tests {
         let variants = [
             base.clone(),
             base.clone().meta(true).meta_rate(100.0),
-            base.clone().meta(true).direction_terms(true).bounded_steps(true),
-            base.clone().reference_steps(true).direction_terms(true),
+            base.clone().meta(true).direction_terms(true).steps(Steps::Bounded),
+            base.clone().steps(Steps::Guarded).direction_terms(true),
         ];
         macro_rules! compare {
             ($n:literal) => {

@@ -13,6 +13,7 @@ mod output;
 mod params;
 
 pub use cursor::Cursor;
+pub use metric::Steps;
 pub use model::{FieldView, Lwpr, Prediction};
 pub use output::OutputModel;
 pub use params::{InitD, LWPR_KEYS, LwprParams};

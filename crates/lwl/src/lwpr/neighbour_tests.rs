@@ -1,6 +1,6 @@
 //! Neighbour-confined lookups and updates against the exhaustive ones, bit for bit.
 
-use super::{Cursor, Lwpr, LwprParams};
+use super::{Cursor, Lwpr, LwprParams, Steps};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -41,7 +41,8 @@ fn run_case(seed: u64, counts: &mut Counts) {
         .w_prune(rng.random_range(0.5..1.0))
         .cutoff([0.001, 0.01, 0.05][rng.random_range(0..3)])
         .max_projections(n.min(3))
-        .meta(rng.random_range(0..4) == 0);
+        .meta(rng.random_range(0..4) == 0)
+        .steps([Steps::Guarded, Steps::Bounded, Steps::Reference][rng.random_range(0..3)]);
     let mut exhaustive = p.clone().build().unwrap();
     exhaustive.enable_neighbours();
     let mut plain = p.build().unwrap();

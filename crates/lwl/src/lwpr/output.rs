@@ -839,12 +839,15 @@ mod tests {
     #[test]
     fn linear_forms_and_blocked_screening_match_the_fields_they_are_derived_from() {
         for (n, diag) in [(7usize, true), (9, true), (7, false), (9, false)] {
+            // The guarded rules: these settings then prune fields and grow projections,
+            // which the derived data must follow (the reference rules prune none here).
             let p = LwprParams::new(n, 1)
                 .init_d(3.0)
                 .w_gen(0.3)
                 .w_prune(0.6)
                 .max_projections(4)
-                .diag_only(diag);
+                .diag_only(diag)
+                .steps(crate::lwpr::Steps::Guarded);
             let mut s = scratch(&p);
             let mut out = OutputModel::new(n);
             let mut state = 7u64;

@@ -4,6 +4,7 @@
 use crate::error::{Error, Result};
 use crate::kernel::Kernel;
 use crate::learner::{ParamText, parse};
+use crate::lwpr::Steps;
 use crate::metric::Metric;
 use serde::{Deserialize, Serialize};
 
@@ -40,8 +41,7 @@ pub enum InitD {
 /// | `cutoff` | 0.001 | fields activated at most this much are skipped in update and prediction |
 /// | `max_projections` | `n_in` | most projections per field; 1 gives LWPR-1 |
 /// | `direction_terms` | false | include Table 3's `T`/`C` terms (the cost's dependence on the projection directions) in the metric gradient |
-/// | `bounded_steps` | false | bounded narrowing rules: a field created wider than the data narrows (see below); better on shuffled data, worse in temporal order |
-/// | `reference_steps` | false | the reference library's metric-step rules, unbounded, its IDBD rate limit and pruning comparison (overrides `bounded_steps`) |
+/// | `steps` | reference | the metric-step rules ([`Steps`]): `reference` (the reference library's, unbounded, with its IDBD rate limit and pruning comparison), `guarded` (large steps refused; fewer fields, better on robot data in temporal order) or `bounded` (narrowing bounded; better on shuffled data) |
 /// | `norm_in`, `norm_out` | 1 | inputs / outputs are divided by these before learning |
 ///
 /// ```
@@ -92,8 +92,12 @@ pub struct LwprParams {
     pub max_projections: usize,
     /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
     pub direction_terms: bool,
-    /// The bounded metric-step rules (see `lwpr/metric.rs`; `reference_steps` overrides
-    /// it). By default (the guarded rules) any step larger than `0.1·max|M|` is refused
+    /// With `reference_steps`, the two flags that encode the `steps` rules ([`Steps`], set
+    /// by [`LwprParams::steps`]): `bounded` is `bounded_steps` alone, `reference` is
+    /// `reference_steps` (which wins), `guarded` neither. Two booleans keep the layout of
+    /// saved models, and a file written before the flags existed loads with the rules it was
+    /// trained with (`guarded`, the default then). With the guarded rules any step larger
+    /// than `0.1·max|M|` is refused
     /// and halves the learning rate (a diagonal entry may also shrink by at most 30 % per
     /// step), the cost is `E/W` over the weight the leave-one-out statistics counted, which
     /// start after `n_in` samples. The bounded rules refuse only a step that shrinks `|M_kl|`
@@ -102,21 +106,21 @@ pub struct LwprParams {
     /// start the statistics after `0.1/(1 − λ)` samples, use `W^(n+1)` in the penalty and
     /// put no relative cap on the diagonal of a full `M`. That pressure narrows a field
     /// created wider than the data: with the reference's cross10d/20d settings
-    /// (`init_d = 0.25`) the guarded rules keep one global field on 2 seeds of 3 (nMSE 1.0).
+    /// (`init_d = 0.25`) the guarded rules keep one global field on 4 seeds of 5 (nMSE 1.0).
     /// It also grows 2-3× more fields elsewhere, and on arm7 in temporal order it is worse
     /// (README, LWPR figures).
     #[serde(default)]
-    pub bounded_steps: bool,
+    pub(crate) bounded_steps: bool,
     /// The reference library's metric-step rules, unbounded: every narrowing step is taken
     /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps`; with `meta` an IDBD log
     /// learning rate moves by at most 0.1 per update, and of two fields activated above
-    /// `w_prune` the one with the larger `trace D` is pruned (the library's two rules; by
-    /// default `ln α` is not limited per step and the larger `det D` goes). With the
-    /// reference's settings these rules pass the issue's bar on cross2d/10d/20d, seeds 1-5;
-    /// with `init_d = 0.5, init_alpha = 1000` they make arm7 fields narrow without end
-    /// (2,000-2,600 fields per torque).
+    /// `w_prune` the one with the larger `trace D` is pruned (the library's two rules; with
+    /// the other rule sets `ln α` is not limited per step and the larger `det D` goes). The
+    /// default. With the reference's settings these rules pass the issue's bar on
+    /// cross2d/10d/20d, seeds 1-10; with `init_d = 0.5, init_alpha = 1000` they make arm7
+    /// fields narrow without end (605-4,357 fields per torque after 1 epoch).
     #[serde(default)]
-    pub reference_steps: bool,
+    pub(crate) reference_steps: bool,
     /// Input divisors.
     pub norm_in: Vec<f64>,
     /// Output divisors.
@@ -143,8 +147,7 @@ pub const LWPR_KEYS: &[&str] = &[
     "cutoff",
     "max_projections",
     "direction_terms",
-    "bounded_steps",
-    "reference_steps",
+    "steps",
     "norm_in",
     "norm_out",
 ];
@@ -180,7 +183,7 @@ impl LwprParams {
             max_projections: n_in,
             direction_terms: false,
             bounded_steps: false,
-            reference_steps: false,
+            reference_steps: true,
             norm_in: vec![1.0; n_in],
             norm_out: vec![1.0; n_out],
         }
@@ -242,14 +245,27 @@ impl LwprParams {
         max_projections: usize,
         /// Sets `direction_terms`.
         direction_terms: bool,
-        /// Sets `bounded_steps`.
-        bounded_steps: bool,
-        /// Sets `reference_steps`.
-        reference_steps: bool,
         /// Sets `norm_in`.
         norm_in: Vec<f64>,
         /// Sets `norm_out`.
         norm_out: Vec<f64>,
+    }
+
+    /// Sets the metric-step rules (`steps`).
+    #[must_use]
+    pub fn steps(mut self, steps: Steps) -> Self {
+        self.set_steps(steps);
+        self
+    }
+
+    fn set_steps(&mut self, steps: Steps) {
+        self.bounded_steps = steps == Steps::Bounded;
+        self.reference_steps = steps == Steps::Reference;
+    }
+
+    /// The metric-step rules (`steps`).
+    pub fn step_rules(&self) -> Steps {
+        Steps::of(self)
     }
 
     /// Checks every parameter; the one place where validity is decided.
@@ -392,8 +408,12 @@ impl ParamText for LwprParams {
             "cutoff" => self.cutoff = f()?,
             "max_projections" => self.max_projections = parse::usize_value(key, value)?,
             "direction_terms" => self.direction_terms = b()?,
-            "bounded_steps" => self.bounded_steps = b()?,
-            "reference_steps" => self.reference_steps = b()?,
+            "steps" => {
+                let steps = Steps::parse(value).ok_or_else(|| {
+                    Error::invalid_param(key, value, "expected reference, guarded or bounded")
+                })?;
+                self.set_steps(steps);
+            }
             "norm_in" => self.norm_in = broadcast(key, parse::f64_list(key, value)?, self.n_in)?,
             "norm_out" => self.norm_out = broadcast(key, parse::f64_list(key, value)?, self.n_out)?,
             _ => return Err(parse::unknown(key, LWPR_KEYS)),

@@ -208,8 +208,9 @@ mod tests {
     /// the vector kernels and through the scalar reference ends up identical.
     #[test]
     fn a_model_trained_with_the_kernels_equals_one_trained_with_the_scalar_rule() {
-        for (n, reference_steps, bounded) in
-            [(9, true, false), (9, false, true), (9, false, false), (5, true, false)]
+        use crate::lwpr::Steps;
+        for (n, steps) in
+            [(9, Steps::Reference), (9, Steps::Bounded), (9, Steps::Guarded), (5, Steps::Reference)]
         {
             let params = crate::LwprParams::new(n, 1)
                 .init_d(0.5)
@@ -218,8 +219,7 @@ mod tests {
                 .diag_only(false)
                 .meta(true)
                 .meta_rate(250.0)
-                .reference_steps(reference_steps)
-                .bounded_steps(bounded);
+                .steps(steps);
             let train = |scalar: bool| {
                 SCALAR_ONLY.set(scalar);
                 let mut model = params.clone().build().unwrap();
@@ -235,7 +235,7 @@ mod tests {
             };
             let (fast, scalar) = (train(false), train(true));
             assert!(fast.n_fields()[0] > 1, "n = {n}: the metric must have moved fields");
-            assert!(fast == scalar, "n = {n}, reference {reference_steps}, bounded {bounded}");
+            assert!(fast == scalar, "n = {n}, {steps:?}");
         }
     }
 
