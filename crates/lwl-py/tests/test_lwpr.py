@@ -105,6 +105,19 @@ def test_parameters_are_attributes_and_round_trip():
         m.no_such_parameter
 
 
+def test_metric_step_rules_by_name(cross_train):
+    x, y = cross_train
+    assert lwl.LWPR(2, 1).steps == "reference"
+    models = {s: fitted(x, y, steps=s) for s in ("reference", "guarded", "bounded")}
+    for s, m in models.items():
+        assert m.steps == s and m.get_params()["steps"] == s
+    # The rule sets learn differently on the same data.
+    fields = {s: tuple(m.n_fields) for s, m in models.items()}
+    assert models["reference"] != models["guarded"] and models["guarded"] != models["bounded"], fields
+    with pytest.raises(ValueError, match="steps"):
+        lwl.LWPR(2, 1, steps="unbounded")
+
+
 def test_full_initial_metric_as_nested_list():
     d = [[40.0, 5.0], [5.0, 30.0]]
     m = lwl.LWPR(2, 1, init_d=d, diag_only=False)
