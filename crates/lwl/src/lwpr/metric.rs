@@ -110,9 +110,10 @@ impl Steps {
 
     /// Of two fields both activated above `w_prune`, whether the one with metric `a` (rather
     /// than `b`) is the smaller one, which is pruned. Both rules mean "the narrower field":
-    /// by default the larger `det D` (the RFWR paper's volume; exact and cheap, `M` is
-    /// triangular); with the reference rules the larger `trace D`, the reference library's
-    /// comparison. They differ when inputs are irrelevant or span a subspace: `det D` of a
+    /// with the guarded and bounded rules the larger `det D` (the RFWR paper's volume; exact
+    /// and cheap, `M` is triangular); with the reference rules the larger `trace D`, the
+    /// reference library's quantity (the version of it read for docs/lwpr-rules.md removes
+    /// the field with the smaller trace: D13 there). They differ when inputs are irrelevant or span a subspace: `det D` of a
     /// 20-input field is a product over all 20 directions, most of which (cross20d: 8 null
     /// directions of the rotated plane and 10 noise inputs) carry no data, while
     /// `trace D` is dominated by the narrowest directions. On cross20d with the

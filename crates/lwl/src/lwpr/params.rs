@@ -114,7 +114,8 @@ pub struct LwprParams {
     /// The reference library's metric-step rules, unbounded: every narrowing step is taken
     /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps`; with `meta` an IDBD log
     /// learning rate moves by at most 0.1 per update, and of two fields activated above
-    /// `w_prune` the one with the larger `trace D` is pruned (the library's two rules; with
+    /// `w_prune` the one with the larger `trace D` is pruned (after the library's two rules,
+    /// see docs/lwpr-rules.md for where its pruning differs; with
     /// the other rule sets `ln α` is not limited per step and the larger `det D` goes). The
     /// default. With the reference's settings these rules pass the bar on
     /// cross2d/10d/20d, seeds 1-10; with `init_d = 0.5, init_alpha = 1000` they make arm7
