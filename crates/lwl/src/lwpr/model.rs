@@ -8,6 +8,7 @@ use super::metric::MetricScratch;
 use super::output::{NO_HINT, OutputModel};
 use super::params::LwprParams;
 use crate::error::{Result, check_len, check_vector};
+use crate::kernel::Kernel;
 use crate::metric::Metric;
 use crate::norm::Normalization;
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,9 @@ pub(crate) struct UpdateScratch {
     pub(crate) metric: MetricScratch,
     /// Active fields `(index, q)` of the current update.
     pub(crate) active: Vec<(usize, f64)>,
+    /// `kernel.q_limit(cutoff)` with the kernel and cutoff (bits) it was computed for: the
+    /// `ln` of the Gaussian limit is then paid once, not on every update.
+    q_lim: Option<(Kernel, u64, f64)>,
 }
 
 impl PartialEq for UpdateScratch {
@@ -66,7 +70,22 @@ impl UpdateScratch {
             trace: Trace::new(n, n),
             metric: MetricScratch::new(n, storage),
             active: Vec::with_capacity(64),
+            q_lim: None,
         }
+    }
+
+    /// `p.kernel.q_limit(p.cutoff)`, recomputed only when the kernel or the cutoff changed.
+    #[inline]
+    pub(crate) fn q_limit(&mut self, p: &LwprParams) -> f64 {
+        if let Some((kernel, bits, q_lim)) = self.q_lim
+            && kernel == p.kernel
+            && bits == p.cutoff.to_bits()
+        {
+            return q_lim;
+        }
+        let q_lim = p.kernel.q_limit(p.cutoff);
+        self.q_lim = Some((p.kernel, p.cutoff.to_bits(), q_lim));
+        q_lim
     }
 }
 
@@ -506,5 +525,30 @@ impl crate::Learner for Lwpr {
     }
     fn mean_projections(&self) -> Option<f64> {
         Some(Lwpr::mean_projections(self))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::Kernel;
+
+    /// The cached cutoff radius follows every change of the cutoff and of the kernel.
+    #[test]
+    fn the_cached_q_limit_follows_the_cutoff_and_the_kernel() {
+        let mut p = LwprParams::new(2, 1);
+        let mut s = UpdateScratch::new(&p, 2);
+        for (kernel, cutoff) in [
+            (Kernel::Gaussian, 0.001),
+            (Kernel::Gaussian, 0.001),
+            (Kernel::Gaussian, 0.01),
+            (Kernel::BiSquare, 0.01),
+            (Kernel::BiSquare, 0.0),
+            (Kernel::Gaussian, 0.0),
+        ] {
+            (p.kernel, p.cutoff) = (kernel, cutoff);
+            let expected = kernel.q_limit(cutoff);
+            assert_eq!(s.q_limit(&p).to_bits(), expected.to_bits(), "{kernel:?} {cutoff}");
+        }
     }
 }

@@ -510,7 +510,7 @@ impl OutputModel {
         s: &mut UpdateScratch,
         hint: &mut usize,
     ) -> (f64, bool) {
-        let q_lim = p.kernel.q_limit(p.cutoff);
+        let q_lim = s.q_limit(p);
         let (mut best_w, mut best_i, mut second_w, mut second_i) =
             (0.0f64, usize::MAX, 0.0f64, usize::MAX);
         let (mut sw, mut swy) = (0.0, 0.0);
