@@ -11,6 +11,7 @@ mod neighbour_tests;
 mod neighbours;
 mod output;
 mod params;
+mod small_blocks;
 
 pub use cursor::Cursor;
 pub use model::{FieldView, Lwpr, Prediction};

@@ -9,6 +9,7 @@ use super::field::{Dim, Field, with_dim};
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
+use super::small_blocks::SmallBlocks;
 use crate::metric::Metric;
 use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,9 @@ pub struct OutputModel {
     /// prediction needs one dot product instead of `r` projections and deflations. Derived
     /// from the fields (not serialised), refreshed whenever a field changes.
     lin: Vec<f64>,
+    /// Below [`BLOCKED_FROM`] inputs, the centres and diagonal metrics in blocks of 4 fields
+    /// for the exhaustive screening of diagonal metrics (see `small_blocks.rs`).
+    small: SmallBlocks,
     /// Neighbour lists (disabled unless [`OutputModel::enable_neighbours`] was called; not
     /// serialised).
     pub(crate) nb: Neighbours,
@@ -50,7 +54,7 @@ pub struct OutputModel {
 const ANCHOR_TRIES: usize = 8;
 
 /// Input dimension from which the exhaustive diagonal screening runs over blocks of fields
-/// (below it the per-field loops are fully unrolled, see `scan_fixed`).
+/// (below it the blocks of 4 fields of `small_blocks.rs`, with the dimension fixed).
 const BLOCKED_FROM: usize = 7;
 
 /// No hint: the exhaustive scan.
@@ -93,6 +97,7 @@ impl OutputModel {
             block_d: Vec::new(),
             block_m: Vec::new(),
             lin: Vec::new(),
+            small: SmallBlocks::default(),
             nb: Neighbours::default(),
         }
     }
@@ -145,6 +150,10 @@ impl OutputModel {
             self.refresh_block(k);
             self.lin.resize(self.lin.len() + self.n + 1, 0.0);
             self.refresh_lin(k);
+        } else {
+            let n = self.n;
+            let rows = k * n..(k + 1) * n;
+            self.small.set(n, k, &self.centers[rows.clone()], &self.diags[rows]);
         }
         self.nb.on_push(self.n, &self.centers, &self.diags);
     }
@@ -241,6 +250,9 @@ impl OutputModel {
         self.centers.drain(k * n..(k + 1) * n);
         self.diags.drain(k * n..(k + 1) * n);
         self.trusted.remove(k);
+        if n < BLOCKED_FROM {
+            self.small.rebuild(n, self.fields.len(), &self.centers, &self.diags);
+        }
         if n >= BLOCKED_FROM {
             self.lin.drain(k * (n + 1)..(k + 1) * (n + 1));
             // Every later field moves down one lane (pruning is rare; this is O(fields · n)).
@@ -430,7 +442,7 @@ impl OutputModel {
         if diag && self.n >= BLOCKED_FROM {
             self.scan_blocks(BlockSeq::All(0..self.fields.len().div_ceil(LANES)), x, q_lim, visit);
         } else if diag {
-            scan_diagonal(self.n, x, &self.centers, &self.diags, q_lim, visit);
+            self.small.scan(self.n, x, q_lim, visit);
         } else if self.full_blocks() && full_kernel_available() {
             let mut visit = visit;
             let (n, nf) = (self.n, self.fields.len());
@@ -552,6 +564,8 @@ impl OutputModel {
                 self.nb.on_metric(n, k, &self.centers, &self.diags);
                 if n >= BLOCKED_FROM {
                     self.refresh_block_d(k);
+                } else {
+                    self.small.set_d(n, k, &f.metric.d()[..n]);
                 }
             } else if n >= BLOCKED_FROM {
                 self.refresh_block_m(k);
@@ -659,6 +673,15 @@ impl Blend {
 
 #[cfg(test)]
 impl OutputModel {
+    /// Gives field `k` (diagonal, fewer than [`BLOCKED_FROM`] inputs) metric `m`, with the
+    /// screening copies.
+    pub(crate) fn set_metric(&mut self, k: usize, m: Metric) {
+        let n = self.n;
+        self.diags[k * n..(k + 1) * n].copy_from_slice(m.d());
+        self.small.set_d(n, k, m.d());
+        self.fields[k].metric = m;
+    }
+
     /// Whether every derived array (screening copies, blocked layout, linear forms) equals
     /// the one rebuilt from scratch from the fields, bit for bit.
     pub(crate) fn derived_consistent(&self) -> bool {
@@ -670,6 +693,7 @@ impl OutputModel {
             && b(&self.block_d) == b(&fresh.block_d)
             && b(&self.block_m) == b(&fresh.block_m)
             && b(&self.lin) == b(&fresh.lin)
+            && self.small == fresh.small
             && self.trusted == fresh.trusted
     }
 }
@@ -687,67 +711,6 @@ fn collect_active(
     active: &mut Vec<(usize, f64)>,
 ) -> bool {
     out.scan_hinted(diag, x, q_lim, dx, hint, |k, q| active.push((k, q)))
-}
-
-/// The screening pass over diagonal metrics, unrolled for the small input dimensions where
-/// loop overhead would dominate (this loop is most of the cost of a prediction).
-#[inline(always)]
-fn scan_diagonal(
-    n: usize,
-    x: &[f64],
-    centers: &[f64],
-    diags: &[f64],
-    q_lim: f64,
-    visit: impl FnMut(usize, f64),
-) {
-    match n {
-        1 => scan_fixed::<1>(x, centers, diags, q_lim, visit),
-        2 => scan_fixed::<2>(x, centers, diags, q_lim, visit),
-        3 => scan_fixed::<3>(x, centers, diags, q_lim, visit),
-        4 => scan_fixed::<4>(x, centers, diags, q_lim, visit),
-        5 => scan_fixed::<5>(x, centers, diags, q_lim, visit),
-        6 => scan_fixed::<6>(x, centers, diags, q_lim, visit),
-        _ => scan_any(n, x, centers, diags, q_lim, visit),
-    }
-}
-
-#[inline(always)]
-fn scan_fixed<const N: usize>(
-    x: &[f64],
-    centers: &[f64],
-    diags: &[f64],
-    q_lim: f64,
-    mut visit: impl FnMut(usize, f64),
-) {
-    let x: [f64; N] = std::array::from_fn(|i| x[i]);
-    for (k, (c, d)) in centers.chunks_exact(N).zip(diags.chunks_exact(N)).enumerate() {
-        let mut q = 0.0;
-        for i in 0..N {
-            let t = x[i] - c[i];
-            q += d[i] * t * t;
-        }
-        if q < q_lim {
-            visit(k, q);
-        }
-    }
-}
-
-#[inline(always)]
-fn scan_any(
-    n: usize,
-    x: &[f64],
-    centers: &[f64],
-    diags: &[f64],
-    q_lim: f64,
-    mut visit: impl FnMut(usize, f64),
-) {
-    let x = &x[..n];
-    for (k, (c, d)) in centers.chunks_exact(n).zip(diags.chunks_exact(n)).enumerate() {
-        let q = diag_quad(x, c, d, q_lim);
-        if q < q_lim {
-            visit(k, q);
-        }
-    }
 }
 
 /// The blocks a blocked scan visits, in ascending order (see `OutputModel::hinted_blocks`).
@@ -924,8 +887,7 @@ mod tests {
         learn(&mut out, &p, &mut s, &[0.0], 0.0);
         // Give the first field a metric of its own, then create a second one nearby
         // (activation 0.2 > 0.1·w_gen): it copies that metric.
-        out.fields[0].metric = Metric::diagonal(&[2.0]).unwrap();
-        out.diags[0] = 2.0;
+        out.set_metric(0, Metric::diagonal(&[2.0]).unwrap());
         learn(&mut out, &p, &mut s, &[1.27], 0.0);
         assert_eq!(out.fields.len(), 2);
         assert_eq!(out.fields[1].metric.d(), &[2.0]);
@@ -984,8 +946,7 @@ mod tests {
         learn(&mut out, &p, &mut s, &[2.0], 0.0);
         assert_eq!(out.fields.len(), 2);
         // Field 1 becomes the smaller (larger det D), yet both stay activated above 0.6 at x = 1.
-        out.fields[1].metric = Metric::diagonal(&[1.01]).unwrap();
-        out.diags[1] = 1.01;
+        out.set_metric(1, Metric::diagonal(&[1.01]).unwrap());
         let kept_center = out.fields[0].c.clone();
         learn(&mut out, &p, &mut s, &[1.0], 0.0);
         assert_eq!(out.fields.len(), 1);

@@ -1,0 +1,224 @@
+//! The exhaustive screening of diagonal metrics below 7 inputs: the fields' centres and
+//! diagonal metrics copied into blocks of [`SMALL_LANES`] fields, dimension by dimension
+//! (`[block][dim][lane]`), so that one pass computes the squared distances of 4 fields per
+//! vector operation, with the input dimension fixed at compile time.
+//!
+//! Each lane sums `d_i (x_i − c_i)²` in dimension order from 0, the operations (and so the
+//! bits) of a per-field loop, in an AVX kernel (one register per dimension; left to the
+//! auto-vectoriser, the 2-input loop came out mostly scalar and cost more than the per-field
+//! loop) or, without AVX, in plain code. Padding lanes hold the metric `+∞`: their `q` is
+//! `+∞` or NaN, never below the limit, so no mask is needed for them.
+
+#![allow(unsafe_code)]
+
+use crate::simd::Simd;
+
+/// Fields per block.
+pub(crate) const SMALL_LANES: usize = 4;
+
+/// The blocked copies of the centres and diagonal metrics of one output's fields.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct SmallBlocks {
+    c: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl SmallBlocks {
+    /// Writes field `k`'s centre and metric diagonal (`n` each; a short slice from
+    /// unchecked deserialised data writes what it has), adding a block when `k` opens one.
+    pub(crate) fn set(&mut self, n: usize, k: usize, c: &[f64], d: &[f64]) {
+        let need = (k / SMALL_LANES + 1) * n * SMALL_LANES;
+        if self.c.len() < need {
+            self.c.resize(need, 0.0);
+            self.d.resize(need, f64::INFINITY);
+        }
+        let (base, lane) = ((k / SMALL_LANES) * n * SMALL_LANES, k % SMALL_LANES);
+        for (i, (&ci, &di)) in c.iter().zip(d).take(n).enumerate() {
+            self.c[base + i * SMALL_LANES + lane] = ci;
+            self.d[base + i * SMALL_LANES + lane] = di;
+        }
+    }
+
+    /// Writes field `k`'s metric diagonal `d` (of length `n`, which the caller may know at
+    /// compile time).
+    #[inline(always)]
+    pub(crate) fn set_d(&mut self, n: usize, k: usize, d: &[f64]) {
+        let (base, lane) = ((k / SMALL_LANES) * n * SMALL_LANES, k % SMALL_LANES);
+        let block = &mut self.d[base..base + n * SMALL_LANES];
+        for i in 0..n {
+            block[i * SMALL_LANES + lane] = d[i];
+        }
+    }
+
+    /// Rebuilds the blocks from the row-major `centers` and `diags` of `nf` fields.
+    pub(crate) fn rebuild(&mut self, n: usize, nf: usize, centers: &[f64], diags: &[f64]) {
+        self.c.clear();
+        self.d.clear();
+        for k in 0..nf {
+            let (c, d) = (centers.get(k * n..(k + 1) * n), diags.get(k * n..(k + 1) * n));
+            self.set(n, k, c.unwrap_or(&[]), d.unwrap_or(&[]));
+        }
+    }
+
+    /// Calls `visit(k, q)`, `k` ascending, for every field whose `q` at `x` (of length `n`,
+    /// 1-6) is below `q_lim`.
+    #[inline(always)]
+    pub(crate) fn scan(&self, n: usize, x: &[f64], q_lim: f64, visit: impl FnMut(usize, f64)) {
+        match n {
+            1 => self.scan_fixed::<1>(x, q_lim, visit),
+            2 => self.scan_fixed::<2>(x, q_lim, visit),
+            3 => self.scan_fixed::<3>(x, q_lim, visit),
+            4 => self.scan_fixed::<4>(x, q_lim, visit),
+            5 => self.scan_fixed::<5>(x, q_lim, visit),
+            6 => self.scan_fixed::<6>(x, q_lim, visit),
+            _ => {}
+        }
+    }
+
+    #[inline(always)]
+    fn scan_fixed<const N: usize>(&self, x: &[f64], q_lim: f64, visit: impl FnMut(usize, f64)) {
+        let x: [f64; N] = std::array::from_fn(|i| x[i]);
+        let n_blocks = (self.c.len() / (N * SMALL_LANES)).min(self.d.len() / (N * SMALL_LANES));
+        #[cfg(target_arch = "x86_64")]
+        if Simd::detect() != Simd::Scalar {
+            // SAFETY: the CPU has AVX (`Simd::detect`); `n_blocks` blocks of `N × 4` fit in
+            // `c` and `d`.
+            unsafe { scan_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, visit) };
+            return;
+        }
+        self.scan_plain::<N>(&x, q_lim, visit);
+    }
+
+    /// The plain-code definition of the scan.
+    #[inline(always)]
+    fn scan_plain<const N: usize>(&self, x: &[f64; N], q_lim: f64, mut visit: impl FnMut(usize, f64)) {
+        const L: usize = SMALL_LANES;
+        let blocks = self.c.chunks_exact(N * L).zip(self.d.chunks_exact(N * L));
+        for (b, (c, d)) in blocks.enumerate() {
+            let mut q = [0.0f64; L];
+            for i in 0..N {
+                for l in 0..L {
+                    let t = x[i] - c[i * L + l];
+                    q[l] += d[i * L + l] * t * t;
+                }
+            }
+            let mut m = 0u32;
+            for l in 0..L {
+                m |= u32::from(q[l] < q_lim) << l;
+            }
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                visit(b * L + l, q[l]);
+            }
+        }
+    }
+}
+
+/// [`SmallBlocks::scan_plain`] with one AVX register of 4 lanes per dimension.
+///
+/// # Safety
+/// The CPU supports AVX; `c` and `d` hold at least `n_blocks · N · 4` values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn scan_avx<const N: usize>(
+    c: &[f64],
+    d: &[f64],
+    n_blocks: usize,
+    x: &[f64; N],
+    q_lim: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    use std::arch::x86_64::*;
+    const L: usize = SMALL_LANES;
+    let lim = _mm256_set1_pd(q_lim);
+    let xv: [__m256d; N] = std::array::from_fn(|i| _mm256_set1_pd(x[i]));
+    for b in 0..n_blocks {
+        let mut q = _mm256_setzero_pd();
+        for (i, &xi) in xv.iter().enumerate() {
+            let p = (b * N + i) * L;
+            // SAFETY: `p + 4 ≤ n_blocks · N · 4 ≤ c.len(), d.len()` (caller's contract).
+            let (cv, dv) =
+                unsafe { (_mm256_loadu_pd(c.as_ptr().add(p)), _mm256_loadu_pd(d.as_ptr().add(p))) };
+            let t = _mm256_sub_pd(xi, cv);
+            q = _mm256_add_pd(q, _mm256_mul_pd(_mm256_mul_pd(dv, t), t));
+        }
+        let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(q, lim)) as u32;
+        if m == 0 {
+            continue;
+        }
+        let mut qs = [0.0f64; L];
+        // SAFETY: `qs` holds 4 `f64`.
+        unsafe { _mm256_storeu_pd(qs.as_mut_ptr(), q) };
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            visit(b * L + l, qs[l]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scan finds, for every dimension 1-6, exactly the fields whose per-field
+    /// `Σ_i d_i (x_i − c_i)²` (in dimension order) is below the limit, with that `q` bit for
+    /// bit, in ascending order — on the kernel this CPU runs and in plain code — and skips the
+    /// padding lanes; so it does after a rebuild.
+    /// The fields `(k, q bits)` the plain-code scan visits.
+    fn plain<const N: usize>(b: &SmallBlocks, x: &[f64], q_lim: f64) -> Vec<(usize, u64)> {
+        let x: [f64; N] = std::array::from_fn(|i| x[i]);
+        let mut found = Vec::new();
+        b.scan_plain::<N>(&x, q_lim, |k, q| found.push((k, q.to_bits())));
+        found
+    }
+
+    #[test]
+    fn the_blocked_scan_equals_a_per_field_loop_bit_for_bit() {
+        let mut state = 11u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in 1..=6 {
+            for nf in [1usize, 3, 4, 5, 13] {
+                let centers: Vec<f64> = (0..nf * n).map(|_| 2.0 * rnd() - 1.0).collect();
+                let diags: Vec<f64> = (0..nf * n).map(|_| 5.0 * rnd()).collect();
+                let mut blocks = SmallBlocks::default();
+                for k in 0..nf {
+                    blocks.set(n, k, &centers[k * n..(k + 1) * n], &diags[k * n..(k + 1) * n]);
+                }
+                let mut rebuilt = SmallBlocks::default();
+                rebuilt.rebuild(n, nf, &centers, &diags);
+                assert_eq!(blocks, rebuilt);
+                for _ in 0..50 {
+                    let x: Vec<f64> = (0..n).map(|_| 2.0 * rnd() - 1.0).collect();
+                    let q_lim = 4.0 * rnd();
+                    let expected: Vec<(usize, u64)> = (0..nf)
+                        .filter_map(|k| {
+                            let mut q = 0.0;
+                            for i in 0..n {
+                                let t = x[i] - centers[k * n + i];
+                                q += diags[k * n + i] * t * t;
+                            }
+                            (q < q_lim).then_some((k, q.to_bits()))
+                        })
+                        .collect();
+                    let mut found = Vec::new();
+                    blocks.scan(n, &x, q_lim, |k, q| found.push((k, q.to_bits())));
+                    assert_eq!(found, expected, "n {n}, {nf} fields");
+                    let plain = match n {
+                        1 => plain::<1>(&blocks, &x, q_lim),
+                        2 => plain::<2>(&blocks, &x, q_lim),
+                        3 => plain::<3>(&blocks, &x, q_lim),
+                        4 => plain::<4>(&blocks, &x, q_lim),
+                        5 => plain::<5>(&blocks, &x, q_lim),
+                        _ => plain::<6>(&blocks, &x, q_lim),
+                    };
+                    assert_eq!(plain, expected, "plain, n {n}, {nf} fields");
+                }
+            }
+        }
+    }
+}
