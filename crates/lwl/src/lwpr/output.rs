@@ -151,9 +151,10 @@ impl OutputModel {
             self.lin.resize(self.lin.len() + self.n + 1, 0.0);
             self.refresh_lin(k);
         } else {
-            let n = self.n;
-            let rows = k * n..(k + 1) * n;
-            self.small.set(n, k, &self.centers[rows.clone()], &self.diags[rows]);
+            // Unchecked deserialised fields may be short: `set` writes what there is.
+            let (n, rows) = (self.n, k * self.n..(k + 1) * self.n);
+            let c = self.centers.get(rows.clone()).unwrap_or(&[]);
+            self.small.set(n, k, c, self.diags.get(rows).unwrap_or(&[]));
         }
         self.nb.on_push(self.n, &self.centers, &self.diags);
     }

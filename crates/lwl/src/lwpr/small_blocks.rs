@@ -91,7 +91,12 @@ impl SmallBlocks {
 
     /// The plain-code definition of the scan.
     #[inline(always)]
-    fn scan_plain<const N: usize>(&self, x: &[f64; N], q_lim: f64, mut visit: impl FnMut(usize, f64)) {
+    fn scan_plain<const N: usize>(
+        &self,
+        x: &[f64; N],
+        q_lim: f64,
+        mut visit: impl FnMut(usize, f64),
+    ) {
         const L: usize = SMALL_LANES;
         let blocks = self.c.chunks_exact(N * L).zip(self.d.chunks_exact(N * L));
         for (b, (c, d)) in blocks.enumerate() {
