@@ -238,16 +238,21 @@ fn hostile_lengths_do_not_allocate_beyond_the_file() {
 }
 
 /// Version 1 (before `cv_folds`, `reference_steps`, `bounded_steps`): its JSON files load
-/// with those parameters at their defaults; its binary files are refused by name.
+/// with those parameters at their defaults, and without the two flags an LWPR model has the
+/// guarded rules it was trained with (the default then); its binary files are refused by name.
 #[test]
 fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
-    let json = String::from_utf8(valid(Encoding::Json)).unwrap();
+    let params = LwprParams::new(2, 2).init_d(40.0).w_gen(0.2).steps(lwl::lwpr::Steps::Guarded);
+    let mut model = params.clone().build().unwrap();
+    train(params, 0, 400, &mut model);
+    let json = String::from_utf8(file_of(model).to_bytes(Encoding::Json).unwrap()).unwrap();
     let old = json
         .replacen("\"format_version\":2", "\"format_version\":1", 1)
         .replacen("\"bounded_steps\":false,", "", 1)
         .replacen("\"reference_steps\":false,", "", 1);
     assert!(old.contains("\"format_version\":1") && !old.contains("bounded_steps"));
     // Loaded and written again, it is the current file byte for byte.
+    assert!(!old.contains("reference_steps"));
     let (loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
     assert_eq!(String::from_utf8(loaded.to_bytes(Encoding::Json).unwrap()).unwrap(), json);
     let mut bin = valid(Encoding::Binary);

@@ -40,16 +40,16 @@ const LOO_START_FRACTION: f64 = 0.1;
 
 /// Largest share of the weight a projection's leave-one-out statistics have not counted
 /// (its first samples), relative to the weight they have counted, that enters the `W` of
-/// its cost `J = E/W` by default: `W = stat_w + min(W^(n+1) − stat_w, 0.3·stat_w)`. The
-/// uncapped `W^(n+1)` (`reference_steps`) is the narrowing pressure that frees a field
+/// its cost `J = E/W` with the bounded rules: `W = stat_w + min(W^(n+1) − stat_w, 0.3·stat_w)`. The
+/// uncapped `W^(n+1)` (the reference rules) is the narrowing pressure that frees a field
 /// created wider than the data (see `Field::loo_statistics`); uncapped it also never fades
 /// for a field that receives little weight after its creation — in 21-D arm7 a young
 /// field has seen `W^(n+1) ≈ 3` of which the statistics counted 1 after 140 updates, a
 /// 67 % bias — and arm7 fields narrow without end (2,000-2,300 fields per torque, nMSE
-/// 2.0 after 1 epoch, with only this component of `reference_steps`). Capped at 30 % the
+/// 2.0 after 1 epoch, with only this component of the reference rules). Capped at 30 % the
 /// bias is the reference's while the field is young on dense data (the global cross10d
 /// field, seed 2: 9 counted of 17 at its first metric update, 73 of 81 a hundred updates
-/// later) and at most 30 % elsewhere. Measured with the other default rules: arm7 21-D
+/// later) and at most 30 % elsewhere. Measured with the other bounded rules: arm7 21-D
 /// (seed 1, 1 epoch) nMSE 0.149 at cap 0.3, 0.180 at 0.5, 0.161 at 0.15; cross10d with the
 /// reference's settings (seeds 1-3) 0.0050 0.0085 0.0069 at 0.3, 0.0060 0.010 0.012 at 0.15,
 /// and at 0.15 cross20d seed 2 keeps one global field (nMSE 1.0).
@@ -153,7 +153,7 @@ const MAX_LEVERAGE: f64 = 0.99;
 const LOG_ALPHA_MIN: f64 = -10.0;
 /// Largest relative decrease of a diagonal entry of a *diagonal* `M` in one step.
 const MAX_RELATIVE_DIAGONAL_STEP: f64 = 0.3;
-/// Largest relative growth of `|M_kl|` (a narrowing) in one step by default, unless the
+/// Largest relative growth of `|M_kl|` (a narrowing) in one step with the bounded rules, unless the
 /// step is within `0.1·max|M|` (see [`StepRule::growth_limit`]).
 const MAX_RELATIVE_GROWTH: f64 = 0.3;
 const LOG_ALPHA_MAX: f64 = 10.0;
@@ -194,9 +194,9 @@ impl Field {
     /// derivatives of the cost with respect to the weight of the current sample.
     ///
     /// `E`, `H`, `R` accumulate from [`loo_start`] on (`0.1/(1 − λ)` samples, the reference
-    /// library's rule). With `reference` (`reference_steps`) `W` is Table 3's `W^(n+1)`,
+    /// library's rule). With the reference rules `W` is Table 3's `W^(n+1)`,
     /// the symbol of Table 2: the field's forgetting sum of *all* weights since its creation
-    /// (`Field::w_sum`) — the reference library's combination. By default `W` is the weight
+    /// (`Field::w_sum`) — the reference library's combination. With the bounded rules `W` is the weight
     /// the statistics counted (`stat_w`) plus at most [`MAX_UNCOUNTED_WEIGHT`]` · stat_w` of
     /// the rest of `W^(n+1)`: the same pressure while it is small, bounded where it would
     /// not fade (arm7). Either way `J = E/W` counts (some of) the first samples of a field
@@ -490,7 +490,7 @@ struct StepRule {
     meta: bool,
     meta_rate: f64,
     max_step: f64,
-    /// Largest growth of `|M_kl|` relative to itself (∞ with `reference_steps`).
+    /// Largest growth of `|M_kl|` relative to itself (∞ with the reference rules).
     max_growth: f64,
     /// The guarded rules: a growth of `|M_kl|` is limited like a decrease (`limit`).
     symmetric: bool,
@@ -513,11 +513,11 @@ impl StepRule {
         self.max_step.min(MAX_RELATIVE_DIAGONAL_STEP * m_kk.abs())
     }
 
-    /// Largest growth of `|M_kl|` (a narrowing step) taken: `max(0.3·|M_kl|, 0.1·max|M|)` by
-    /// default, unbounded with `reference_steps`. The reference takes every narrowing step,
+    /// Largest growth of `|M_kl|` (a narrowing step) taken: `max(0.3·|M_kl|, 0.1·max|M|)` with
+    /// the bounded rules, unbounded with the reference rules. The reference takes every narrowing step,
     /// which lets a field created wider than the data narrow at once, but a field whose
     /// noisy gradient asks for narrowing then shrinks by any factor in one step: on arm7
-    /// (21-D, 1 epoch, seed 1, the other default rules) 470-1,230 fields per torque and
+    /// (21-D, 1 epoch, seed 1, the other bounded rules) 470-1,230 fields per torque and
     /// nMSE 0.149 with this bound at 30 %, 0.595 and 1,180-2,450 fields at 100 %. An entry may
     /// always grow by `0.1·max|M|`, so that an off-diagonal entry at 0 and a small diagonal
     /// entry can still move. Our addition.
@@ -542,7 +542,7 @@ impl StepRule {
     /// learning rate instead — the reference library's rule (it refuses decreases of `M_kl`;
     /// measuring `|M_kl|` makes it independent of the arbitrary sign of an off-diagonal
     /// entry). A step that grows `|M_kl|` narrows the field; it is refused (and halves `α`)
-    /// only beyond [`StepRule::growth_limit`], never with `reference_steps`. Shrinking `M`
+    /// only beyond [`StepRule::growth_limit`], never with the reference rules. Shrinking `M`
     /// is what destroys a field (towards `M = 0`, infinitely wide, with a vanishing
     /// gradient); narrowing lowers the field's activations and with them its gradient `∝ w`,
     /// though not always enough (arm7, see `growth_limit`). A rule that refuses large steps
@@ -650,7 +650,7 @@ mod tests {
         (pj, p_inv, w.iter().sum())
     }
 
-    /// The `reference_steps` rule: narrowing unbounded.
+    /// The reference rules' rule: narrowing unbounded.
     fn rule(max_step: f64) -> StepRule {
         StepRule {
             meta: false,
@@ -663,7 +663,7 @@ mod tests {
     }
 
     #[test]
-    fn with_reference_steps_a_log_learning_rate_moves_by_at_most_a_tenth_per_update() {
+    fn with_the_reference_rules_a_log_learning_rate_moves_by_at_most_a_tenth_per_update() {
         assert_eq!(Steps::Reference.max_log_rate_step(), 0.1);
         // The other rule sets keep the former clamp of Δ at ±2·LOG_ALPHA_MAX (bit for bit).
         assert_eq!(Steps::Guarded.max_log_rate_step(), 20.0);
@@ -690,7 +690,7 @@ mod tests {
     }
 
     #[test]
-    fn with_reference_steps_the_field_with_the_larger_trace_is_pruned() {
+    fn with_the_reference_rules_the_field_with_the_larger_trace_is_pruned() {
         use crate::metric::Metric;
         // a: det 0.4, trace 4.1; b: det 1, trace 2.
         let a = Metric::diagonal(&[4.0, 0.1]).unwrap();
@@ -885,7 +885,7 @@ mod tests {
     }
 
     #[test]
-    fn by_default_the_cost_is_normalised_by_the_weights_the_statistics_counted() {
+    fn with_the_guarded_rules_the_cost_is_normalised_by_the_weights_the_statistics_counted() {
         check_cost_normalisation(Steps::Guarded);
     }
 
@@ -911,7 +911,7 @@ mod tests {
     }
 
     #[test]
-    fn by_default_any_large_step_is_refused() {
+    fn with_the_guarded_rules_any_large_step_is_refused() {
         let r = StepRule { symmetric: true, max_growth: MAX_RELATIVE_GROWTH, ..rule(0.1) };
         // Shrinking or growing M = 1 by 0.5: refused, α halved.
         for step in [0.5, -0.5] {

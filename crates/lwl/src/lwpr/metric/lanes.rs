@@ -309,7 +309,7 @@ mod tests {
                 meta: true,
                 meta_rate: [0.0, 1.0, 250.0, 1e4][rng.random_range(0..4)],
                 max_step: log_uniform(&mut rng, -4.0, 0.0).abs(),
-                // The bounded rules' 0.3, a tight bound, none (`reference_steps`), or the
+                // The bounded rules' 0.3, a tight bound, none (the reference rules), or the
                 // guarded rules (growth limited like a decrease).
                 max_growth: [0.3, 0.05, f64::INFINITY, 0.3][rng.random_range(0..4)],
                 symmetric: rng.random_range(0..4) == 0,
