@@ -7,7 +7,8 @@
 //! and ridge priors ([`field`]); `M` and the ridge parameters by the stochastic gradient of
 //! the penalised leave-one-out cost, optionally with IDBD learning rates ([`metric`]);
 //! fields are created, pruned and re-initialised as in §3.1.3-3.1.5 ([`Rfwr`]).
-//! [`batch`] holds the batch references the incremental pieces are tested against.
+//! [`batch`] holds the batch references the incremental pieces are tested against;
+//! [`oracle`] re-fits a trained model's fields to the batch optimum of eq. 12.
 //!
 //! ```
 //! use lwl::rfwr::{Prediction, RfwrParams};
@@ -27,12 +28,16 @@ pub mod batch;
 mod check;
 pub mod field;
 pub mod metric;
+mod minimise;
 mod model;
+pub mod oracle;
 mod params;
 
 pub use field::Field;
 pub use model::{Prediction, Rfwr, RfwrStats};
 pub use params::RfwrParams;
 
+#[cfg(test)]
+mod oracle_tests;
 #[cfg(test)]
 mod tests;
