@@ -16,7 +16,7 @@ use std::fmt::Write;
 
 /// §4.1's settings: `M_def = 5I` (`D = 25I`), `w_gen = 0.1`, `w_prune = 0.9`, then the
 /// user's `--set` overrides.
-fn paper_params(
+pub(crate) fn paper_params(
     args: &ExperimentArgs,
     n_in: usize,
     penalty: f64,
@@ -32,7 +32,7 @@ fn paper_params(
     Ok(params)
 }
 
-fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
+pub(crate) fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
     let mut pred = vec![0.0; test.len()];
     for (i, p) in pred.iter_mut().enumerate() {
         model.predict(test.xi(i), std::slice::from_mut(p))?;
@@ -42,7 +42,7 @@ fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
 
 /// Trains for `epochs` reshuffled passes (the order generator matches `lwl eval`), calling
 /// `each` after every epoch.
-fn train_epochs(
+pub(crate) fn train_epochs(
     model: &mut Rfwr,
     data: &Dataset,
     epochs: usize,
@@ -197,6 +197,18 @@ impl Irrelevant {
     }
 }
 
+/// The input of Test1 at grid point `(x1, x2)`: the irrelevant inputs at the values of
+/// their training distributions' means — the constant at 0.1, the walk at 0 (the centre of
+/// `[-0.1, 0.1]`), the copy at `x1` (without its noise). §4.2 says only that Test1 predicts
+/// "by using only the regression coefficients of the relevant inputs, i.e., β_0, β_1, β_2, on
+/// the same 1681 point test set as in the experiment of Section 4.1", a 2-D set: the local
+/// models drop `β_3..β_5`, and the activations, which need all five inputs, see these noise-free
+/// typical values. (Fresh irrelevant inputs without the offset are Test2's "no offset"
+/// variant.)
+pub(crate) fn test1_row(x1: f64, x2: f64) -> [f64; 5] {
+    [x1, x2, 0.1, 0.0, x1]
+}
+
 /// Experiment-only ridge learning rate `α_r` of `rfwr-irrelevant` (the paper gives none).
 /// The library default (1e-3) leaves the ridges where they started: eq. 21 is `O(1/W)`.
 /// Measured over 10 trials on the stream (docs/rfwr.md): 0.1, 0.3, 1 and 3 all move the
@@ -225,6 +237,16 @@ struct InputStats {
 /// of §4.1: there each point is seen again after the field has fitted it, `e_cv` becomes a
 /// training error, and eq. 21 shrinks *every* ridge (docs/rfwr.md measures both).
 pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
+    irrelevant_with(args, "rfwr-irrelevant", |model, _| Ok(model))
+}
+
+/// [`irrelevant`] with every trained model passed through `transform` (given the samples
+/// it was trained on) before the tests; `name` labels the output.
+pub(crate) fn irrelevant_with(
+    args: &ExperimentArgs,
+    name: &str,
+    mut transform: impl FnMut(Rfwr, &Dataset) -> Result<Rfwr>,
+) -> Result<Output> {
     let epochs = args.epochs.unwrap_or(IRRELEVANT_EPOCHS).max(1);
     let trials = args.trials.unwrap_or(10).max(1);
     let fixed = args.points.map(|n| n.max(1));
@@ -247,9 +269,9 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
             p.init_ridge(0.25).update_ridge(true).ridge_rate(IRRELEVANT_RIDGE_RATE)
         })?;
         let mut model = params.build()?;
+        let mut train = Dataset::new(5, 1);
         match fixed {
             Some(n) => {
-                let mut train = Dataset::new(5, 1);
                 for _ in 0..n {
                     let (row, y) = sample(&mut rng);
                     train.push(&row, &[y]);
@@ -261,9 +283,11 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
                 for _ in 0..epochs * 500 {
                     let (row, y) = sample(&mut rng);
                     model.update(&row, &[y], &mut y_pred)?;
+                    train.push(&row, &[y]);
                 }
             }
         }
+        let model = transform(model, &train)?;
         // Test1: the grid with the irrelevant inputs at their typical values, predicting
         // with beta_0, beta_1, beta_2 only. Test2: fresh irrelevant inputs offset by +0.1,
         // full prediction; "masked" is Test2's inputs with Test1's coefficients, i.e. what
@@ -278,7 +302,7 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
             for j in 0..41 {
                 let (x1, x2) = (-1.0 + 0.05 * i as f64, -1.0 + 0.05 * j as f64);
                 let mut y = [0.0];
-                model.predict_with_inputs(&[x1, x2, 0.1, 0.0, x1], &use_input, &mut y)?;
+                model.predict_with_inputs(&test1_row(x1, x2), &use_input, &mut y)?;
                 p1.push(y[0]);
                 // The irrelevant inputs are drawn once; the variants of Test2 add the
                 // offset to all, none or one of them (same draws, so they are comparable).
@@ -333,7 +357,7 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
     let mut text = String::new();
     writeln!(
         text,
-        "rfwr-irrelevant: cross function + 3 irrelevant inputs, noise N(0, 0.0025), ridge \
+        "{name}: cross function + 3 irrelevant inputs, noise N(0, 0.0025), ridge \
          initialised at 0.25, ridge_rate {IRRELEVANT_RIDGE_RATE} unless --set; {protocol}; \
          {epochs} epochs (paper: 1000), {trials} trials (seeds {}..)",
         args.seed
@@ -397,7 +421,7 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
         })
         .collect();
     let json = json!({
-        "experiment": "rfwr-irrelevant",
+        "experiment": name,
         "seed": args.seed,
         "epochs": epochs,
         "trials": trials,
@@ -753,6 +777,42 @@ mod tests {
         let (t1, t2) = (s["test1_nmse"].as_f64().unwrap(), s["test2_nmse"].as_f64().unwrap());
         assert!((s["test2_to_test1"].as_f64().unwrap() - t2 / t1).abs() < 1e-12);
         assert!(s["test2_masked_nmse"].as_f64().unwrap() > 0.0);
+    }
+
+    #[test]
+    fn irrelevant_test1_is_the_grid_with_typical_irrelevant_values_and_relevant_slopes() {
+        assert_eq!(test1_row(-0.35, 0.6), [-0.35, 0.6, 0.1, 0.0, -0.35]);
+        // Test1 recomputed from a model trained as the experiment trains it: the 41 x 41
+        // grid, irrelevant inputs at (0.1, 0, x1) in the activations, beta_3..beta_5 dropped.
+        let args = irrelevant_args(None, 2, &[]);
+        let mut kept = Vec::new();
+        let out = irrelevant_with(&args, "probe", |model, _| {
+            kept.push(model.clone());
+            Ok(model)
+        })
+        .unwrap()
+        .json;
+        let use_input = [true, true, false, false, false];
+        for (model, got) in kept.iter().zip(out["test1_nmse"].as_array().unwrap()) {
+            let (mut pred, mut target) = (Vec::new(), Vec::new());
+            let mut other = Vec::new();
+            for i in 0..41 {
+                for j in 0..41 {
+                    let (x1, x2) = (-1.0 + 0.05 * i as f64, -1.0 + 0.05 * j as f64);
+                    let mut y = [0.0];
+                    model.predict_with_inputs(&[x1, x2, 0.1, 0.0, x1], &use_input, &mut y).unwrap();
+                    pred.push(y[0]);
+                    // Another reading (the walk at 0.1 instead of 0) gives another number.
+                    model.predict_with_inputs(&[x1, x2, 0.1, 0.1, x1], &use_input, &mut y).unwrap();
+                    other.push(y[0]);
+                    target.push(datasets::cross(x1, x2));
+                }
+            }
+            let want = lwl::metrics::nmse(&pred, &target, 1)[0];
+            assert_eq!(got.as_f64().unwrap(), want);
+            assert_ne!(lwl::metrics::nmse(&other, &target, 1)[0], want);
+        }
+        assert_eq!(kept.len(), 2);
     }
 
     #[test]

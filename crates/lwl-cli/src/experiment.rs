@@ -3,13 +3,21 @@
 use anyhow::{Result, bail};
 
 /// Names accepted by `lwl experiment`.
-pub const EXPERIMENTS: &[&str] =
-    &["lwpr-cross", "rfwr-cross", "rfwr-irrelevant", "rfwr-shift", "projection-mc"];
+pub const EXPERIMENTS: &[&str] = &[
+    "lwpr-cross",
+    "rfwr-cross",
+    "rfwr-irrelevant",
+    "rfwr-shift",
+    "rfwr-cross-oracle",
+    "rfwr-irrelevant-oracle",
+    "projection-mc",
+];
 
 /// Arguments of `lwl experiment`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// Experiment: lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift, projection-mc.
+    /// Experiment: lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift, rfwr-cross-oracle,
+    /// rfwr-irrelevant-oracle, projection-mc.
     pub name: String,
     /// Base seed; trial `t` uses `seed + t`.
     #[arg(long, default_value_t = 1)]
@@ -52,6 +60,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "rfwr-cross" => crate::exp_rfwr::cross(args)?,
         "rfwr-irrelevant" => crate::exp_rfwr::irrelevant(args)?,
         "rfwr-shift" => crate::exp_rfwr::shift(args)?,
+        "rfwr-cross-oracle" => crate::exp_rfwr_oracle::cross(args)?,
+        "rfwr-irrelevant-oracle" => crate::exp_rfwr_oracle::irrelevant(args)?,
         other => bail!("unknown experiment `{other}` (known: {})", EXPERIMENTS.join(", ")),
     };
     if args.json {

@@ -8,6 +8,7 @@ mod eval;
 mod exp_lwpr;
 mod exp_projection;
 mod exp_rfwr;
+mod exp_rfwr_oracle;
 mod experiment;
 mod figure8;
 mod figure8_plot;
@@ -47,7 +48,7 @@ enum Command {
     /// Plot a learning curve or a 2-D model's receptive fields (PNG or SVG).
     Plot(plot::PlotArgs),
     /// Reproduce a paper's experiment (lwpr-cross, rfwr-cross, rfwr-irrelevant, rfwr-shift,
-    /// projection-mc).
+    /// rfwr-cross-oracle, rfwr-irrelevant-oracle, projection-mc).
     Experiment(experiment::ExperimentArgs),
     /// Real-time benchmarks: `lwl bench realtime`, `lwl bench growth`.
     Bench(bench_realtime::BenchArgs),

@@ -4,7 +4,7 @@
 //! `+∞`.
 
 /// Golden-section steps of a line refinement (the bracket shrinks by 0.618 per step).
-const GOLDEN_STEPS: usize = 30;
+const GOLDEN_STEPS: usize = 20;
 
 fn finite(v: f64) -> f64 {
     if v.is_finite() { v } else { f64::INFINITY }

@@ -14,8 +14,10 @@
 //! `0.1 %` of its weight). It is evaluated by [`BatchProblem::cost`] (closed form, tested
 //! against explicit refits). The search over `ln D_ii` (diagonal `D`): a full grid for
 //! `n = 2`, a coordinate search (grid along each coordinate, golden-section refinement)
-//! from the trained and the default metric otherwise, then Nelder-Mead from the best point;
-//! optionally Nelder-Mead over the entries of a full upper-triangular `M` from there.
+//! from the trained and the default metric otherwise, then Nelder-Mead from the best point
+//! (or, with `local`, Nelder-Mead from the trained metric only: the optimum of the basin the
+//! incremental learner is in); optionally Nelder-Mead over the entries of a full
+//! upper-triangular `M` from there.
 
 use super::Rfwr;
 use super::batch::BatchProblem;
@@ -30,6 +32,9 @@ use rayon::prelude::*;
 pub struct OracleOptions {
     /// After the diagonal optimum, search the full upper-triangular `M` by Nelder-Mead.
     pub full: bool,
+    /// Only the local minimum of the trained metric's basin: Nelder-Mead from the trained
+    /// `ln D_ii` (first start) instead of the global search.
+    pub local: bool,
     /// Lower end of the `ln D_ii` grid.
     pub log_d_lo: f64,
     /// Upper end of the `ln D_ii` grid.
@@ -48,6 +53,7 @@ impl Default for OracleOptions {
     fn default() -> Self {
         OracleOptions {
             full: false,
+            local: false,
             log_d_lo: 0.01f64.ln(),
             log_d_hi: 1e4f64.ln(),
             step: 0.25,
@@ -166,12 +172,18 @@ pub fn minimise_field(fc: &FieldCost<'_>, starts: &[Vec<f64>], opts: &OracleOpti
     let n = fc.c.len();
     let mut f = |t: &[f64]| diagonal_of(t).map_or(f64::INFINITY, |m| fc.cost(&m));
     let mut candidates: Vec<Vec<f64>> = starts.to_vec();
-    if n == 2 {
+    if opts.local {
+        candidates.truncate(1);
+    } else if n == 2 {
         candidates.push(grid2(&mut f, opts.log_d_lo, opts.log_d_hi, 2.0 * opts.step).theta);
     }
     let mut best: Option<Best> = None;
     for s in &candidates {
         let s: Vec<f64> = s.iter().map(|v| v.clamp(opts.log_d_lo, opts.log_d_hi)).collect();
+        if opts.local {
+            best = Some(nelder_mead(&mut f, &s, 0.25, opts.nm_evals));
+            break;
+        }
         let b = coordinate_search(
             &mut f,
             &s,
@@ -232,20 +244,13 @@ pub fn batch_oracle(model: &Rfwr, x: &[f64], y: &[f64], opts: &OracleOptions) ->
         .fields
         .par_iter()
         .map(|field| {
-            let fc = FieldCost::new(
-                &field.c,
-                &field.ridge,
-                &xn,
-                &yn,
-                m,
-                p.kernel,
-                p.penalty,
-                p.cutoff,
-            );
+            let fc =
+                FieldCost::new(&field.c, &field.ridge, &xn, &yn, m, p.kernel, p.penalty, p.cutoff);
             let trained: Vec<f64> = (0..n).map(|i| field.metric.d_at(i, i).ln()).collect();
             let metric = minimise_field(&fc, &[trained, d_def.clone()], opts);
             let (xs, ys) = fc.active_rows(&metric);
-            let fit = if ys.is_empty() { None } else { fc.problem(&metric, &xs, &ys).fit(None).ok() };
+            let fit =
+                if ys.is_empty() { None } else { fc.problem(&metric, &xs, &ys).fit(None).ok() };
             let info = OracleField {
                 cost_model: fc.cost(&field.metric),
                 cost: fc.cost(&metric),
@@ -260,11 +265,7 @@ pub fn batch_oracle(model: &Rfwr, x: &[f64], y: &[f64], opts: &OracleOptions) ->
     let mut fields = Vec::with_capacity(results.len());
     for (field, (metric, info, fit)) in out.fields.iter_mut().zip(results) {
         if let Some(fit) = fit {
-            field.metric = if field.metric.is_diagonal() {
-                metric
-            } else {
-                metric.to_full()
-            };
+            field.metric = if field.metric.is_diagonal() { metric } else { metric.to_full() };
             field.beta = fit.beta;
             field.p = fit.p;
             field.n_data = fit.w_sum;

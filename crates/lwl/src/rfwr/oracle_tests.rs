@@ -1,9 +1,9 @@
 //! Tests of the batch oracle: its cost against explicit leave-one-out refits, its search
 //! against brute-force grids, its refit against weighted ridge least squares.
 
+use super::RfwrParams;
 use super::batch::invert;
 use super::oracle::{FieldCost, OracleOptions, batch_oracle, minimise_field};
-use super::RfwrParams;
 use crate::kernel::Kernel;
 use crate::metric::Metric;
 use rand::{RngExt, SeedableRng};
@@ -147,7 +147,9 @@ fn oracle_model_holds_the_batch_fit_of_each_field() {
     let oracle = batch_oracle(&model, &x, &y, &OracleOptions::default()).unwrap();
     assert_eq!(oracle.fields.len(), model.n_fields());
     let p = model.params();
-    for ((field, info), trained) in oracle.model.fields().iter().zip(&oracle.fields).zip(model.fields()) {
+    for ((field, info), trained) in
+        oracle.model.fields().iter().zip(&oracle.fields).zip(model.fields())
+    {
         // The trained metric is one point of the search space: the optimum is no worse.
         assert!(info.cost <= info.cost_model * (1.0 + 1e-9), "{info:?}");
         let d = [info.d[0], info.d[3]];
