@@ -87,7 +87,6 @@ pub fn coordinate_search(
                 }
             }
             let (x, v) = golden(&mut line, bx - step, bx + step, bx, bf);
-            drop(line);
             theta[i] = x;
             cost = v;
         }
