@@ -182,3 +182,49 @@ pub fn irrelevant(args: &ExperimentArgs) -> Result<Output> {
     out.json["oracle"] = json!({ "full_metric": opts.full, "cost_model": jm, "cost_oracle": jo });
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(sets: &[(&str, &str)]) -> ExperimentArgs {
+        ExperimentArgs {
+            name: "rfwr-cross-oracle".into(),
+            seed: 4,
+            trials: Some(1),
+            epochs: Some(3),
+            points: None,
+            sets: sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            json: true,
+            runs: 1,
+        }
+    }
+
+    #[test]
+    fn oracle_settings_are_split_from_the_learner_settings() {
+        let (rest, opts) = oracle_options(&args(&[
+            ("oracle_full", "true"),
+            ("penalty", "1e-6"),
+            ("oracle_step", "0.5"),
+        ]))
+        .unwrap();
+        assert!(opts.full && !opts.local && opts.step == 0.5);
+        assert_eq!(rest.sets, vec![("penalty".to_string(), "1e-6".to_string())]);
+        assert!(oracle_options(&args(&[("oracle_step", "0")])).is_err());
+        assert!(oracle_options(&args(&[("oracle_typo", "1")])).is_err());
+    }
+
+    #[test]
+    fn cross_oracle_trains_the_rfwr_cross_model_and_lowers_every_cost() {
+        let out = cross(&args(&[])).unwrap().json;
+        let plain = crate::exp_rfwr::cross(&args(&[])).unwrap().json;
+        let row = &out["trials_detail"][0];
+        // Same model as rfwr-cross (seed 4, 3 epochs, gamma 1e-7).
+        assert_eq!(row["model_nmse"], plain["summary"]["nmse"]);
+        assert_eq!(row["n_rfs"], plain["summary"]["n_rfs"]);
+        // The batch search lowers the mean cost of eq. 12 (the trained metrics are full, so
+        // they are not points of its diagonal search space), and its prediction differs.
+        assert!(row["cost_oracle"].as_f64().unwrap() < row["cost_model"].as_f64().unwrap());
+        assert_ne!(row["oracle_nmse"], row["model_nmse"]);
+    }
+}
