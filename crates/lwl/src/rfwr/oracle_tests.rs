@@ -171,3 +171,34 @@ fn oracle_model_holds_the_batch_fit_of_each_field() {
     // The data must match the model's dimensions.
     assert!(batch_oracle(&model, &x[..5], &y[..2], &OracleOptions::default()).is_err());
 }
+
+#[test]
+fn eq_12_prefers_splitting_the_metric_between_an_input_and_its_noisy_copy() {
+    // §4.2's copy of x1 (noise sd 0.05): the minimum of eq. 12 with the copy in the metric is
+    // lower than the minimum without it (the copy's column dropped, i.e. D_copy = 0), and
+    // the optimum keeps a large D along the copy. If the 5-D search missed its minimum, the
+    // true one is lower still; the 4-D search also starts from the 5-D optimum with D_copy
+    // moved onto x1.
+    let mut rng = Pcg64::seed_from_u64(21);
+    let noise = rand_distr::Normal::new(0.0, 0.05).unwrap();
+    let (mut x5, mut x4, mut y) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..3000 {
+        let (a, b) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let row = [a, b, 0.1 + 0.03 * rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)];
+        x4.extend(row);
+        x5.extend(row);
+        x5.push(a + rng.sample(noise));
+        y.push(crate::datasets::cross(a, b) + rng.sample(noise));
+    }
+    let opts = OracleOptions { step: 0.5, ..OracleOptions::default() };
+    let c5 = [0.3, 0.0, 0.1, 0.0, 0.3];
+    let fc5 = FieldCost::new(&c5, &[0.25; 6], &x5, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+    let m5 = minimise_field(&fc5, &[vec![25f64.ln(); 5]], &opts);
+    let (j5, d5) = (fc5.cost(&m5), m5.d().to_vec());
+    let fc4 = FieldCost::new(&c5[..4], &[0.25; 5], &x4, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+    let merged = vec![(d5[0] + d5[4]).ln(), d5[1].ln(), d5[2].ln(), d5[3].ln()];
+    let m4 = minimise_field(&fc4, &[merged, vec![25f64.ln(); 4]], &opts);
+    let j4 = fc4.cost(&m4);
+    assert!(j5 < j4, "with the copy {j5} ({d5:?}), without {j4} ({:?})", m4.d());
+    assert!(d5[4] > 10.0, "{d5:?}");
+}
