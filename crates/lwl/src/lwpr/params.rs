@@ -92,13 +92,12 @@ pub struct LwprParams {
     pub max_projections: usize,
     /// Include the `T`/`C` direction terms of Humanoids Table 3 in the metric gradient.
     pub direction_terms: bool,
-    /// With `reference_steps`, the two flags that encode the `steps` rules ([`Steps`], set
-    /// by [`LwprParams::steps`]): `bounded` is `bounded_steps` alone, `reference` is
-    /// `reference_steps` (which wins), `guarded` neither. Two booleans keep the layout of
-    /// saved models, and a file written before the flags existed loads with the rules it was
-    /// trained with (`guarded`, the default then). With the guarded rules any step larger
-    /// than `0.1·max|M|` is refused
-    /// and halves the learning rate (a diagonal entry may also shrink by at most 30 % per
+    /// Together with `reference_steps`, the two flags that encode the `steps` rules
+    /// ([`Steps`], set by [`LwprParams::steps`]): `bounded` is `bounded_steps` alone,
+    /// `reference` is `reference_steps` (which wins), `guarded` neither. Two booleans keep
+    /// the layout of saved models, and a file written before the flags existed loads with
+    /// the rules it was trained with (`guarded`, the default then). With the guarded rules
+    /// any step larger than `0.1·max|M|` is refused and halves the learning rate (a diagonal entry may also shrink by at most 30 % per
     /// step), the cost is `E/W` over the weight the leave-one-out statistics counted, which
     /// start after `n_in` samples. The bounded rules refuse only a step that shrinks `|M_kl|`
     /// by more than `0.1·max|M|` or grows it by more than `max(30 %, 0.1·max|M|)`, let the
@@ -114,12 +113,12 @@ pub struct LwprParams {
     /// The reference library's metric-step rules, unbounded: every narrowing step is taken
     /// and the cost is `E/W^(n+1)`, otherwise as `bounded_steps`; with `meta` an IDBD log
     /// learning rate moves by at most 0.1 per update, and of two fields activated above
-    /// `w_prune` the one with the larger `trace D` is pruned (after the library's two rules,
-    /// see docs/lwpr-rules.md for where its pruning differs; with
-    /// the other rule sets `ln α` is not limited per step and the larger `det D` goes). The
-    /// default. With the reference's settings these rules pass the bar on
-    /// cross2d/10d/20d, seeds 1-10; with `init_d = 0.5, init_alpha = 1000` they make arm7
-    /// fields narrow without end (605-4,357 fields per torque after 1 epoch).
+    /// `w_prune` the one with the larger `trace D` is pruned (after two rules of the
+    /// library; docs/lwpr-rules.md says where its pruning differs; with the other rule sets
+    /// `ln α` is not limited per step and the larger `det D` goes). The default rules. With
+    /// the reference's settings they pass the bar on cross2d/10d/20d, seeds 1-10;
+    /// with `init_d = 0.5, init_alpha = 1000` they make arm7 fields narrow without end
+    /// (605-4,357 fields per torque after 1 epoch).
     #[serde(default)]
     pub(crate) reference_steps: bool,
     /// Input divisors.
