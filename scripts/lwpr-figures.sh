@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the LWPR figures reported on issue 2 (accuracy, fields, speed). Long: run on
-# a quiet machine. Usage: scripts/lwpr-figures.sh [section...]  (sections: cross, arm, latency)
+# a quiet machine. Usage: [SEEDS="6 7 8 9 10"] scripts/lwpr-figures.sh [section...]
+# (sections: cross, arm, latency; SEEDS, default 1-5, are the seeds of the "ref" rows)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -q -p lwl-cli
@@ -21,16 +22,17 @@ OURS10="--set init_d=50 --set init_alpha=250 --set w_gen=0.2 --set diag_only=fal
 OURS20="--set init_d=20 --set init_alpha=250 --set w_gen=0.2 --set diag_only=false --set meta=true --set w_prune=0.7 --set penalty=1e-7"
 ARM="--train $D/arm7_train.csv --test $D/arm7_test.csv --targets tau1,tau2,tau3,tau4,tau5,tau6,tau7 --normalize"
 ARMSET="--set init_d=0.5 --set init_alpha=1000"
+SEEDS=${SEEDS:-1 2 3 4 5}
 sections=${*:-cross arm latency}
 for section in $sections; do
   case $section in
     cross)
       for rules in "" "$GS" "$BS"; do
         name="ref${rules:+ + ${rules#--set }}"
-        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $rules --json | summary "cross2d 500x20 $name seed $s"; done
-        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $rules --json | summary "cross2d stream $name seed $s"; done
-        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $rules --json | summary "cross10d $name seed $s"; done
-        for s in 1 2 3 4 5; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $rules --json | summary "cross20d $name seed $s"; done
+        for s in $SEEDS; do $LWL eval --algo lwpr --dataset cross2d --points 500 --epochs 20 --seed $s $REF2 $rules --json | summary "cross2d 500x20 $name seed $s"; done
+        for s in $SEEDS; do $LWL eval --algo lwpr --dataset cross2d --stream 100000 --seed $s $REF2 $rules --json | summary "cross2d stream $name seed $s"; done
+        for s in $SEEDS; do $LWL eval --algo lwpr --dataset cross10d --stream 100000 --seed $s $REF10 $rules --json | summary "cross10d $name seed $s"; done
+        for s in $SEEDS; do $LWL eval --algo lwpr --dataset cross20d --stream 100000 --seed $s $REF10 $rules --json | summary "cross20d $name seed $s"; done
       done
       for rules in "" "$GS" "$BS"; do
         name="ours${rules:+ + ${rules#--set }}"
