@@ -71,7 +71,8 @@ impl SmallBlocks {
             4 => self.scan_fixed::<4>(x, q_lim, visit),
             5 => self.scan_fixed::<5>(x, q_lim, visit),
             6 => self.scan_fixed::<6>(x, q_lim, visit),
-            _ => {}
+            // Callers scan here only below `BLOCKED_FROM` (7) inputs.
+            _ => debug_assert!(false, "small blocks hold 1-6 inputs, not {n}"),
         }
     }
 
@@ -167,10 +168,6 @@ unsafe fn scan_avx<const N: usize>(
 mod tests {
     use super::*;
 
-    /// The scan finds, for every dimension 1-6, exactly the fields whose per-field
-    /// `Σ_i d_i (x_i − c_i)²` (in dimension order) is below the limit, with that `q` bit for
-    /// bit, in ascending order — on the kernel this CPU runs and in plain code — and skips the
-    /// padding lanes; so it does after a rebuild.
     /// The fields `(k, q bits)` the plain-code scan visits.
     fn plain<const N: usize>(b: &SmallBlocks, x: &[f64], q_lim: f64) -> Vec<(usize, u64)> {
         let x: [f64; N] = std::array::from_fn(|i| x[i]);
@@ -179,6 +176,10 @@ mod tests {
         found
     }
 
+    /// The scan finds, for every dimension 1-6, exactly the fields whose per-field
+    /// `Σ_i d_i (x_i − c_i)²` (in dimension order) is below the limit, with that `q` bit for
+    /// bit, in ascending order — on the kernel this CPU runs and in plain code — and skips the
+    /// padding lanes; so it does after a rebuild.
     #[test]
     fn the_blocked_scan_equals_a_per_field_loop_bit_for_bit() {
         let mut state = 11u64;
