@@ -231,10 +231,22 @@ pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
     }
     // The lower triangle left of each row's first computed column (`i − i mod 4`) from the
     // upper one, in 4 × 4 tiles transposed in registers (one scalar copy per entry, each
-    // with its index checks, took a third of this function's time at n = 20).
+    // with its index checks, took a third of this function's time at n = 20; the copy
+    // through arrays below still compiles to 16 scalar loads and stores per tile, the AVX
+    // shuffles to 4 loads, 8 shuffles and 4 stores).
     for g in 1..n.div_ceil(4) {
         let r0 = 4 * g;
         for c0 in (0..r0).step_by(4) {
+            #[cfg(target_arch = "x86_64")]
+            if r0 + 4 <= n && multiversion::target::target_cfg_f!(target_feature = "avx") {
+                // SAFETY: this version of the function runs only on CPUs with AVX (the
+                // `multiversion` dispatch detected it).
+                #[allow(unsafe_code)]
+                unsafe {
+                    transpose_tile_avx(d, n, c0, r0)
+                };
+                continue;
+            }
             if r0 + 4 <= n {
                 let tile: [[f64; 4]; 4] = std::array::from_fn(|t| {
                     d[(c0 + t) * n + r0..][..4].try_into().expect("4 entries")
@@ -252,6 +264,45 @@ pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
                 }
             }
         }
+    }
+}
+
+/// Copies the 4 × 4 tile of the row-major, `n`-wide `d` at rows `r..r + 4`, columns
+/// `c..c + 4` transposed to rows `c..c + 4`, columns `r..r + 4`.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+#[allow(unsafe_code)]
+unsafe fn transpose_tile_avx(d: &mut [f64], n: usize, r: usize, c: usize) {
+    use std::arch::x86_64::*;
+    assert!(r.max(c) + 4 <= n && n * n <= d.len());
+    let p = d.as_mut_ptr();
+    // SAFETY (all loads and stores): rows and columns `r..r + 4` and `c..c + 4` are below `n`
+    // (asserted), so every 4-entry row piece lies within `d[..n·n]`; unaligned access is
+    // allowed.
+    let (a0, a1, a2, a3) = unsafe {
+        (
+            _mm256_loadu_pd(p.add(r * n + c)),
+            _mm256_loadu_pd(p.add((r + 1) * n + c)),
+            _mm256_loadu_pd(p.add((r + 2) * n + c)),
+            _mm256_loadu_pd(p.add((r + 3) * n + c)),
+        )
+    };
+    // [a0₀ a1₀ a0₂ a1₂], [a0₁ a1₁ a0₃ a1₃], the same of rows 2 and 3; then the halves.
+    let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+    let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+    let cols = [
+        _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+        _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+    ];
+    for (t, v) in cols.into_iter().enumerate() {
+        // SAFETY: as for the loads.
+        unsafe { _mm256_storeu_pd(p.add((c + t) * n + r), v) };
     }
 }
 
