@@ -389,7 +389,7 @@ fn max_abs(v: &[f64]) -> f64 {
 /// ascending `l` (the one definition of this sum: the distance to a field and the metric
 /// gradient must agree on it bit for bit).
 #[inline]
-fn row_dot(m: &[f64], dx: &[f64], n: usize, k: usize) -> f64 {
+pub(crate) fn row_dot(m: &[f64], dx: &[f64], n: usize, k: usize) -> f64 {
     let mut s = 0.0;
     for (a, x) in m[k * n + k..k * n + n].iter().zip(&dx[k..n]) {
         s += a * x;

@@ -19,6 +19,9 @@ pub(crate) struct MetricScratch {
     a: Vec<f64>,
     /// The diagonal of `D`, contiguous.
     d_ll: Vec<f64>,
+    /// Per-column factors of the vector kernels' gradients (`lanes`).
+    dx2: Vec<f64>,
+    dxx: Vec<f64>,
 }
 
 impl MetricScratch {
@@ -29,6 +32,8 @@ impl MetricScratch {
             pen: vec![0.0; storage],
             a: vec![0.0; n],
             d_ll: vec![0.0; n],
+            dx2: vec![0.0; n],
+            dxx: vec![0.0; n],
         }
     }
 }
@@ -378,7 +383,6 @@ impl Field {
             // ∂ΣD²/∂M_kl = 4 (M D)_kl = 4 m_k·d_l (rows of M and of the symmetric D, from
             // column k on), ∂²ΣD²/∂M_kl² = 4 (D_ll + ‖m_k‖² + M_kl²); D is the value before
             // this step.
-            self.metric.m_times(dx, &mut buf.mdx);
             if pen_scale != 0.0 {
                 self.metric.md_upper(&mut buf.pen);
             } else {
@@ -393,8 +397,10 @@ impl Field {
                 pen_scale,
             };
             if rule.meta {
+                // `M dx` as well (in the vector kernels' own way, to the same bits).
                 lanes::full_steps_meta(self, dx, &terms, &rule, buf);
             } else {
+                self.metric.m_times(dx, &mut buf.mdx);
                 full_steps::<false>(self, dx, &terms, &rule, buf);
                 apply_steps(self, &buf.dq);
             }

@@ -82,17 +82,29 @@ fn full_steps_with(
 ) {
     let n = f.c.len();
     if kernel == Kernel::Scalar {
+        f.metric.m_times(dx, &mut buf.mdx);
         super::full_steps::<true>(f, dx, t, rule, buf);
         super::apply_steps(f, &buf.dq);
         return;
     }
     #[cfg(target_arch = "x86_64")]
     {
+        if kernel == Kernel::Avx512 {
+            // The AVX kernel computes `M dx` itself.
+            f.metric.m_times(dx, &mut buf.mdx);
+        }
         let (m, d) = f.metric.m_and_d_mut();
         for l in 0..n {
             buf.d_ll[l] = d[l * n + l];
         }
-        let rows = Rows { n, dx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
+        // The gradient's factors of column `l` alone, as `full_steps` groups them:
+        // `2 dx_l` of `∂q/∂M_kl = 2 dx_l (M dx)_k` and `dw_dq·2·dx_l·dx_l` of `d2w`.
+        for l in 0..n {
+            buf.dx2[l] = 2.0 * dx[l];
+            buf.dxx[l] = t.dw_dq * 2.0 * dx[l] * dx[l];
+        }
+        let (dx2, dxx) = (&buf.dx2[..], &buf.dxx[..]);
+        let rows = Rows { n, dx, dx2, dxx, mdx: &buf.mdx, pen: &buf.pen, d_ll: &buf.d_ll };
         let (alpha, meta_h) = (&mut f.alpha, &mut f.meta_h);
         // SAFETY: `best` picked the kernel after detecting the CPU feature it
         // needs (the tests call only detected kernels too).
@@ -106,11 +118,16 @@ fn full_steps_with(
     }
 }
 
-/// The read-only inputs of the row loop, row-major `n × n` or length `n` (`dx`, `mdx`,
-/// `d_ll`).
+/// The read-only inputs of the row loop, row-major `n × n` or length `n` (`dx`, `dx2`,
+/// `dxx`, `mdx`, `d_ll`; `mdx = M dx` only for the AVX-512 kernel, the AVX kernel computes
+/// it).
 struct Rows<'a> {
     n: usize,
     dx: &'a [f64],
+    /// `2 dx_l` (read by the AVX kernel).
+    dx2: &'a [f64],
+    /// `dw_dq·2·dx_l·dx_l` (read by the AVX kernel).
+    dxx: &'a [f64],
     mdx: &'a [f64],
     pen: &'a [f64],
     d_ll: &'a [f64],
@@ -122,6 +139,7 @@ impl Rows<'_> {
         let n = self.n;
         assert!(n >= lanes);
         assert!(self.dx.len() >= n && self.d_ll.len() >= n && self.mdx.len() >= n);
+        assert!(self.dx2.len() >= n && self.dxx.len() >= n);
         assert!(self.pen.len() >= n * n && m.len() >= n * n);
         assert!(alpha.len() >= n * n && meta_h.len() >= n * n);
     }
@@ -131,10 +149,24 @@ impl Rows<'_> {
 #[inline(always)]
 fn row_terms(m: &[f64], n: usize, k: usize, rule: &StepRule) -> (f64, f64) {
     let row_sq = m[k * n + k..k * n + n].iter().map(|v| v * v).sum();
+    (row_sq, diagonal_limit(m, n, k, rule))
+}
+
+/// The step limit of the diagonal entry of row `k` (before its step).
+#[inline(always)]
+fn diagonal_limit(m: &[f64], n: usize, k: usize, rule: &StepRule) -> f64 {
     // The relative cap on the diagonal of a full `M` only with the guarded rules (see
     // `full_steps`).
-    let diag = if rule.symmetric { rule.diagonal_limit(m[k * n + k]) } else { rule.max_step };
-    (row_sq, diag)
+    if rule.symmetric { rule.diagonal_limit(m[k * n + k]) } else { rule.max_step }
+}
+
+/// `((M dx)_k, ‖m_k‖²)` of row `k` (before its step), by their scalar definitions
+/// (`Metric::m_times`, `full_steps`).
+#[inline(always)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn row_scalar(m: &[f64], dx: &[f64], n: usize, k: usize) -> (f64, f64) {
+    let row_sq = m[k * n + k..k * n + n].iter().map(|v| v * v).sum();
+    (crate::metric::row_dot(m, dx, n, k), row_sq)
 }
 
 /// One chunk of `lanes` entries `(k, l..l + lanes)`; its lanes `0..skip` are left as they
@@ -292,6 +324,47 @@ mod tests {
 
     fn bits(v: &[f64]) -> Vec<u64> {
         v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The AVX kernel's `M dx` and `‖m_k‖²`, four rows at a time from transposed tiles,
+    /// equal the scalar row sums bit for bit at every size and block, whatever lies below
+    /// the diagonal (which neither reads).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn row_blocks_equal_the_row_sums_bit_for_bit() {
+        if !Kernel::available().contains(&Kernel::Avx) {
+            return;
+        }
+        let mut rng = Pcg64::seed_from_u64(11);
+        let mut blocks = 0;
+        for n in 4..=23 {
+            for _ in 0..20 {
+                let mut m = vec![0.0; n * n];
+                for k in 0..n {
+                    for l in 0..n {
+                        m[k * n + l] = if l >= k {
+                            special_or(&mut rng, 0.1, &[0.0, -0.0], -3.0, 1.0)
+                        } else {
+                            special_or(&mut rng, 0.3, &[f64::NAN], -1.0, 3.0)
+                        };
+                    }
+                }
+                let dx: Vec<f64> =
+                    (0..n).map(|_| special_or(&mut rng, 0.1, &[0.0, -0.0], -2.0, 1.0)).collect();
+                for k in (0..n).step_by(4).filter(|k| k + 4 <= n) {
+                    // SAFETY: AVX is available (checked above).
+                    #[allow(unsafe_code)]
+                    let (v, sq) = unsafe { avx::row_block_values(&m, &dx, n, k) };
+                    for i in 0..4 {
+                        let (want_v, want_sq) = row_scalar(&m, &dx, n, k + i);
+                        assert_eq!(v[i].to_bits(), want_v.to_bits(), "M dx, n {n}, row {}", k + i);
+                        assert_eq!(sq[i].to_bits(), want_sq.to_bits(), "‖m‖², n {n}, row {}", k + i);
+                    }
+                    blocks += 1;
+                }
+            }
+        }
+        assert!(blocks > 1000, "{blocks} blocks");
     }
 
     #[test]

@@ -3,7 +3,8 @@
 #![allow(unsafe_code)]
 
 use super::{
-    LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, Window, redo_slow, row_terms, windows,
+    LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, Window, diagonal_limit, redo_slow,
+    row_scalar,
 };
 use crate::lwpr::metric::{GradientTerms, StepRule};
 use std::arch::x86_64::*;
@@ -37,7 +38,9 @@ const FIRST_LANES: [[f64; LANES]; LANES] =
     [[0.0, 0.0, 0.0, 0.0], [-0.0, 0.0, 0.0, 0.0], [-0.0, -0.0, 0.0, 0.0], [-0.0, -0.0, -0.0, 0.0]];
 
 /// `full_steps::<true>` with each step applied to `M`, for `n ≥ 4`: every row in
-/// chunks of 4 entries, lanes outside the row's entries (or already done) masked.
+/// chunks of 4 entries, lanes outside the row's entries (or already done) masked. `M dx`
+/// and the rows' `‖m_k‖²` are computed here, four rows at a time ([`row_block`]); `r.mdx`
+/// is not read.
 ///
 /// # Safety
 /// The CPU must support AVX.
@@ -54,116 +57,233 @@ pub(super) unsafe fn step_rows(
     r.check(m, alpha, meta_h, LANES);
     // Every chunk below reads and writes `[k·n + l, k·n + l + 4)` and `[l, l + 4)` with
     // `k < n` and `l + 4 ≤ n`: within the lengths just checked.
-    let (dx_p, d_ll_p, pen_p) = (r.dx.as_ptr(), r.d_ll.as_ptr(), r.pen.as_ptr());
+    let (dx2_p, dxx_p) = (r.dx2.as_ptr(), r.dxx.as_ptr());
+    let (d_ll_p, pen_p) = (r.d_ll.as_ptr(), r.pen.as_ptr());
     let splat = _mm256_set1_pd;
     // Scalar sub-expressions of the gradient, computed as `full_steps` groups them.
     let ps4 = splat(t.pen_scale * 4.0);
-    let dw2 = splat(t.dw_dq * 2.0);
     let (transient, dj_dw, d2j_dw2) = (splat(t.transient), splat(t.dj_dw), splat(t.d2j_dw2));
     let (dw_dq, d2w_dq2, pen_scale) = (splat(t.dw_dq), splat(t.d2w_dq2), splat(t.pen_scale));
     let neg_rate = splat(-rule.meta_rate);
     let (alpha_min, alpha_max) = (splat(LOG_ALPHA_MIN.exp()), splat(LOG_ALPHA_MAX.exp()));
-    let (zero, one, two, four) = (splat(0.0), splat(1.0), splat(2.0), splat(4.0));
+    let (zero, one, four) = (splat(0.0), splat(1.0), splat(4.0));
     let (half, six, taylor) = (splat(0.5), splat(6.0), splat(TAYLOR_LIMIT));
     let sign = splat(-0.0);
     let inf = splat(f64::INFINITY);
     let max_step = splat(rule.max_step);
     let (unbounded, growth_rate) = (rule.max_growth == f64::INFINITY, splat(rule.max_growth));
+    // `(M dx)_k` and `‖m_k‖²` of the rows `k..k + 4` of the current block, from `M` before
+    // their steps (rows are stepped in order, each changing only itself).
+    let (mut block_mdx, mut block_sq) = ([0.0; LANES], [0.0; LANES]);
     for k in 0..n {
         let row0 = k * n;
-        let (row_sq, diag_limit) = row_terms(m, n, k, rule);
-        let (mdx_k, row_sq) = (splat(r.mdx[k]), splat(row_sq));
-        for w in windows(n, k, LANES) {
-            let Window { l, skip, first } = w;
-            let at = row0 + l;
-            // The diagonal entry, in the row's first chunk, has its own limit.
-            let limit = if first {
-                let lane = ONE_LANE[k - l].as_ptr();
-                _mm256_blendv_pd(max_step, splat(diag_limit), load!(lane, 0))
+        if k % LANES == 0 {
+            if k + LANES <= n {
+                // SAFETY: AVX is enabled here; rows k..k + 4 ≤ n and the lengths checked.
+                let (v, sq) = unsafe { row_block(m, r.dx, n, k) };
+                store!(block_mdx.as_mut_ptr(), 0, v);
+                store!(block_sq.as_mut_ptr(), 0, sq);
             } else {
-                max_step
-            };
-            let (m_p, alpha_p, h_p) = (m.as_mut_ptr(), alpha.as_mut_ptr(), meta_h.as_mut_ptr());
-            let (dxl, mkl, pen) = (load!(dx_p, l), load!(m_p, at), load!(pen_p, at));
-            let (d_ll, a0, h0) = (load!(d_ll_p, l), load!(alpha_p, at), load!(h_p, at));
-            // The gradient and curvature of `full_steps::<true>`, term for term.
-            let dq = _mm256_mul_pd(_mm256_mul_pd(two, dxl), mdx_k);
-            let dw = _mm256_mul_pd(dw_dq, dq);
-            let g = _mm256_mul_pd(
-                transient,
-                _mm256_add_pd(_mm256_mul_pd(dj_dw, dw), _mm256_mul_pd(ps4, pen)),
-            );
-            let d2w = _mm256_add_pd(
-                _mm256_mul_pd(_mm256_mul_pd(d2w_dq2, dq), dq),
-                _mm256_mul_pd(_mm256_mul_pd(dw2, dxl), dxl),
-            );
-            let pen2 = _mm256_mul_pd(
-                four,
-                _mm256_add_pd(_mm256_add_pd(d_ll, row_sq), _mm256_mul_pd(mkl, mkl)),
-            );
-            let g2 = _mm256_mul_pd(
-                transient,
-                _mm256_add_pd(
-                    _mm256_add_pd(
-                        _mm256_mul_pd(dj_dw, d2w),
-                        _mm256_mul_pd(_mm256_mul_pd(d2j_dw2, dw), dw),
-                    ),
-                    _mm256_mul_pd(pen_scale, pen2),
-                ),
-            );
-            // `StepRule::step` with `h`: ln α ← ln α − θ g h by the Taylor factor.
-            let delta = _mm256_mul_pd(_mm256_mul_pd(neg_rate, g), h0);
-            let poly = _mm256_add_pd(half, _mm256_div_pd(delta, six));
-            let poly = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
-            let factor = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
-            // `f64::clamp`: `if x < min { min }`, then `if x > max { max }` (NaN stays).
-            let a = _mm256_mul_pd(a0, factor);
-            let a = _mm256_blendv_pd(a, alpha_min, _mm256_cmp_pd::<_CMP_LT_OQ>(a, alpha_min));
-            let a = _mm256_blendv_pd(a, alpha_max, _mm256_cmp_pd::<_CMP_GT_OQ>(a, alpha_max));
-            let step = _mm256_mul_pd(a, g);
-            let abs_step = _mm256_andnot_pd(sign, step);
-            // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN `m`
-            // (never refused). Refused: shrinking |m| beyond `limit` or growing it beyond
-            // `StepRule::growth_limit` (`max(rate·|m|, max_step)`, ∞ when unbounded).
-            let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
-            let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
-            let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
-            let growth = if rule.symmetric {
-                limit
-            } else if unbounded {
-                inf
-            } else {
-                _mm256_max_pd(_mm256_mul_pd(growth_rate, _mm256_andnot_pd(sign, mkl)), max_step)
-            };
-            let too_far = _mm256_or_pd(
-                _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
-                _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_xor_pd(shrink, sign), growth),
-            );
-            let refused = _mm256_and_pd(too_far, _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl));
-            // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
-            let x = _mm256_sub_pd(one, _mm256_mul_pd(a, g2));
-            let x = _mm256_and_pd(x, _mm256_cmp_pd::<_CMP_GT_OQ>(x, zero));
-            let finite = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, g2), inf);
-            let decay = _mm256_and_pd(x, finite);
-            let new_alpha = _mm256_blendv_pd(a, _mm256_mul_pd(a, half), refused);
-            let new_h =
-                _mm256_blendv_pd(_mm256_sub_pd(_mm256_mul_pd(h0, decay), step), h0, refused);
-            let new_m = _mm256_sub_pd(mkl, _mm256_andnot_pd(refused, step));
-            // Slow: !(|Δ| < 0.05), true for NaN; kept, like the skipped lanes.
-            let slow = _mm256_cmp_pd::<_CMP_NLT_UQ>(_mm256_andnot_pd(sign, delta), taylor);
-            let skipped = load!(FIRST_LANES[skip].as_ptr(), 0);
-            let keep = _mm256_or_pd(slow, skipped);
-            store!(m_p, at, _mm256_blendv_pd(new_m, mkl, keep));
-            store!(alpha_p, at, _mm256_blendv_pd(new_alpha, a0, keep));
-            store!(h_p, at, _mm256_blendv_pd(new_h, h0, keep));
-            let redo = _mm256_movemask_pd(_mm256_andnot_pd(skipped, slow));
-            if redo != 0 {
-                let (mut gs, mut g2s) = ([0.0; LANES], [0.0; LANES]);
-                store!(gs.as_mut_ptr(), 0, g);
-                store!(g2s.as_mut_ptr(), 0, g2);
-                let chunk = (k, n, w, diag_limit);
-                redo_slow(rule, chunk, &gs, &g2s, redo as u32, m, alpha, meta_h);
+                for i in k..n {
+                    (block_mdx[i - k], block_sq[i - k]) = row_scalar(m, r.dx, n, i);
+                }
             }
         }
+        let diag_limit = diagonal_limit(m, n, k, rule);
+        let (mdx_k, row_sq) = (splat(block_mdx[k % LANES]), splat(block_sq[k % LANES]));
+        // One chunk of the row, `$w` (a `Window`); the middle chunks' constant `skip = 0`
+        // and `first = false` fold their masks away.
+        macro_rules! chunk {
+            ($w:expr) => {{
+                let w: Window = $w;
+                let Window { l, skip, first } = w;
+                let at = row0 + l;
+                // The diagonal entry, in the row's first chunk, has its own limit.
+                let limit = if first {
+                    let lane = ONE_LANE[k - l].as_ptr();
+                    _mm256_blendv_pd(max_step, splat(diag_limit), load!(lane, 0))
+                } else {
+                    max_step
+                };
+                let (m_p, alpha_p, h_p) = (m.as_mut_ptr(), alpha.as_mut_ptr(), meta_h.as_mut_ptr());
+                let (mkl, pen) = (load!(m_p, at), load!(pen_p, at));
+                let (d_ll, a0, h0) = (load!(d_ll_p, l), load!(alpha_p, at), load!(h_p, at));
+                // The gradient and curvature of `full_steps::<true>`, term for term.
+                let dq = _mm256_mul_pd(load!(dx2_p, l), mdx_k);
+                let dw = _mm256_mul_pd(dw_dq, dq);
+                let g = _mm256_mul_pd(
+                    transient,
+                    _mm256_add_pd(_mm256_mul_pd(dj_dw, dw), _mm256_mul_pd(ps4, pen)),
+                );
+                let d2w =
+                    _mm256_add_pd(_mm256_mul_pd(_mm256_mul_pd(d2w_dq2, dq), dq), load!(dxx_p, l));
+                let pen2 = _mm256_mul_pd(
+                    four,
+                    _mm256_add_pd(_mm256_add_pd(d_ll, row_sq), _mm256_mul_pd(mkl, mkl)),
+                );
+                let g2 = _mm256_mul_pd(
+                    transient,
+                    _mm256_add_pd(
+                        _mm256_add_pd(
+                            _mm256_mul_pd(dj_dw, d2w),
+                            _mm256_mul_pd(_mm256_mul_pd(d2j_dw2, dw), dw),
+                        ),
+                        _mm256_mul_pd(pen_scale, pen2),
+                    ),
+                );
+                // `StepRule::step` with `h`: ln α ← ln α − θ g h by the Taylor factor.
+                let delta = _mm256_mul_pd(_mm256_mul_pd(neg_rate, g), h0);
+                let poly = _mm256_add_pd(half, _mm256_div_pd(delta, six));
+                let poly = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
+                let factor = _mm256_add_pd(one, _mm256_mul_pd(delta, poly));
+                // `f64::clamp`: `if x < min { min }`, then `if x > max { max }` (NaN stays).
+                let a = _mm256_mul_pd(a0, factor);
+                let a = _mm256_blendv_pd(a, alpha_min, _mm256_cmp_pd::<_CMP_LT_OQ>(a, alpha_min));
+                let a = _mm256_blendv_pd(a, alpha_max, _mm256_cmp_pd::<_CMP_GT_OQ>(a, alpha_max));
+                let step = _mm256_mul_pd(a, g);
+                let abs_step = _mm256_andnot_pd(sign, step);
+                // `m == 0`: −|step|; else `step·signum(m)`, a sign flip, and NaN for a NaN `m`
+                // (never refused). Refused: shrinking |m| beyond `limit` or growing it beyond
+                // `StepRule::growth_limit` (`max(rate·|m|, max_step)`, ∞ when unbounded).
+                let flipped = _mm256_xor_pd(step, _mm256_and_pd(mkl, sign));
+                let at_zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(mkl, zero);
+                let shrink = _mm256_blendv_pd(flipped, _mm256_or_pd(abs_step, sign), at_zero);
+                let growth = if rule.symmetric {
+                    limit
+                } else if unbounded {
+                    inf
+                } else {
+                    _mm256_max_pd(_mm256_mul_pd(growth_rate, _mm256_andnot_pd(sign, mkl)), max_step)
+                };
+                let too_far = _mm256_or_pd(
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(shrink, limit),
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_xor_pd(shrink, sign), growth),
+                );
+                let refused = _mm256_and_pd(too_far, _mm256_cmp_pd::<_CMP_ORD_Q>(mkl, mkl));
+                // decay = g2 finite ? (1 − α g2).max(0) : 0; `max` maps NaN to 0 as well.
+                let x = _mm256_sub_pd(one, _mm256_mul_pd(a, g2));
+                let x = _mm256_and_pd(x, _mm256_cmp_pd::<_CMP_GT_OQ>(x, zero));
+                let finite = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, g2), inf);
+                let decay = _mm256_and_pd(x, finite);
+                let new_alpha = _mm256_blendv_pd(a, _mm256_mul_pd(a, half), refused);
+                let new_h =
+                    _mm256_blendv_pd(_mm256_sub_pd(_mm256_mul_pd(h0, decay), step), h0, refused);
+                let new_m = _mm256_sub_pd(mkl, _mm256_andnot_pd(refused, step));
+                // Slow: !(|Δ| < 0.05), true for NaN; kept, like the skipped lanes.
+                let slow = _mm256_cmp_pd::<_CMP_NLT_UQ>(_mm256_andnot_pd(sign, delta), taylor);
+                let skipped = load!(FIRST_LANES[skip].as_ptr(), 0);
+                let keep = _mm256_or_pd(slow, skipped);
+                store!(m_p, at, _mm256_blendv_pd(new_m, mkl, keep));
+                store!(alpha_p, at, _mm256_blendv_pd(new_alpha, a0, keep));
+                store!(h_p, at, _mm256_blendv_pd(new_h, h0, keep));
+                let redo = _mm256_movemask_pd(_mm256_andnot_pd(skipped, slow));
+                if redo != 0 {
+                    let (mut gs, mut g2s) = ([0.0; LANES], [0.0; LANES]);
+                    store!(gs.as_mut_ptr(), 0, g);
+                    store!(g2s.as_mut_ptr(), 0, g2);
+                    let chunk = (k, n, w, diag_limit);
+                    redo_slow(rule, chunk, &gs, &g2s, redo as u32, m, alpha, meta_h);
+                }
+}};
+        }
+        // The chunks of `windows(n, k, LANES)`: the first (with the diagonal), the full
+        // ones, and the last one when it overlaps its predecessor.
+        let chunks = (n - k).div_ceil(LANES);
+        let start = if LANES * chunks <= n { n - LANES * chunks } else { k };
+        chunk!(Window { l: start, skip: k - start, first: true });
+        let mut l = start + LANES;
+        while l + LANES <= n {
+            chunk!(Window { l, skip: 0, first: false });
+            l += LANES;
+        }
+        if l < n {
+            chunk!(Window { l: n - LANES, skip: l + LANES - n, first: false });
+        }
     }
+}
+
+/// `[(M dx)_(k+i)]` and `[‖m_(k+i)‖²]` (row `k + i` of `M` from its diagonal) for `i` in
+/// `0..4`, one lane per row (`k + 4 ≤ n`): the rows are read in 4 × 4 tiles, transposed in
+/// registers, so that each step adds one column's terms to all four rows. Each lane adds its
+/// row's terms in ascending column order, as `Metric::m_times` (`row_dot`) and the scalar
+/// `‖m_k‖²` ([`row_scalar`]) do, so the bits are theirs: the lanes of columns left of a
+/// row's diagonal add `+0` (masked) to a sum that is still `+0`, which leaves it as it is
+/// (`tests::row_blocks_equal_the_row_sums_bit_for_bit`).
+///
+/// # Safety
+/// The CPU must support AVX.
+#[target_feature(enable = "avx")]
+#[inline]
+pub(super) unsafe fn row_block(m: &[f64], dx: &[f64], n: usize, k: usize) -> (__m256d, __m256d) {
+    assert!(k + LANES <= n && m.len() >= n * n && dx.len() >= n);
+    let p = m.as_ptr();
+    let (mut mdx, mut sq) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut j = k;
+    while j < n {
+        // The tile's columns `jj..jj + 4`; the last tile of a row length not a multiple of
+        // 4 ends at column `n` and starts with columns already added (`first..4` are new).
+        let jj = j.min(n - LANES);
+        let first = j - jj;
+        // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted), so
+        // every 4-entry load is within `m[..n·n]`.
+        let (a0, a1, a2, a3) = unsafe {
+            (
+                _mm256_loadu_pd(p.add(k * n + jj)),
+                _mm256_loadu_pd(p.add((k + 1) * n + jj)),
+                _mm256_loadu_pd(p.add((k + 2) * n + jj)),
+                _mm256_loadu_pd(p.add((k + 3) * n + jj)),
+            )
+        };
+        let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+        let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+        let cols = [
+            _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+            _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+            _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+            _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+        ];
+        for (t, col) in cols.into_iter().enumerate().skip(first) {
+            let c = jj + t;
+            let x = _mm256_set1_pd(dx[c]);
+            let (mut prod, mut square) = (_mm256_mul_pd(col, x), _mm256_mul_pd(col, col));
+            if c < k + LANES - 1 {
+                // Lane `i` holds row `k + i`, whose entries start at column `k + i`.
+                // SAFETY: `c − k < 3` picks one of the 4-entry rows of `ROW_LANES`.
+                let keep = unsafe { _mm256_loadu_pd(ROW_LANES[c - k].as_ptr()) };
+                prod = _mm256_and_pd(prod, keep);
+                square = _mm256_and_pd(square, keep);
+            }
+            mdx = _mm256_add_pd(mdx, prod);
+            sq = _mm256_add_pd(sq, square);
+        }
+        j += LANES;
+    }
+    (mdx, sq)
+}
+
+/// `ROW_LANES[t]`: all bits set in the lanes `0..=t` (the rows of a block whose entries
+/// have begun at column `k + t`).
+const ROW_LANES: [[f64; LANES]; LANES - 1] = {
+    let all = f64::from_bits(u64::MAX);
+    [[all, 0.0, 0.0, 0.0], [all, all, 0.0, 0.0], [all, all, all, 0.0]]
+};
+
+/// [`row_block`]'s lanes as arrays (for the tests).
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(test)]
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn row_block_values(
+    m: &[f64],
+    dx: &[f64],
+    n: usize,
+    k: usize,
+) -> ([f64; LANES], [f64; LANES]) {
+    let (mut v, mut sq) = ([0.0; LANES], [0.0; LANES]);
+    // SAFETY: AVX is enabled here (the caller's contract).
+    let (a, b) = unsafe { row_block(m, dx, n, k) };
+    store!(v.as_mut_ptr(), 0, a);
+    store!(sq.as_mut_ptr(), 0, b);
+    (v, sq)
 }
