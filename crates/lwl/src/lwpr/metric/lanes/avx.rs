@@ -216,16 +216,17 @@ pub(super) unsafe fn step_rows(
 #[inline]
 pub(super) unsafe fn row_block(m: &[f64], dx: &[f64], n: usize, k: usize) -> (__m256d, __m256d) {
     assert!(k + LANES <= n && m.len() >= n * n && dx.len() >= n);
-    let p = m.as_ptr();
+    let (p, x_p) = (m.as_ptr(), dx.as_ptr());
     let (mut mdx, mut sq) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-    let mut j = k;
-    while j < n {
-        // The tile's columns `jj..jj + 4`; the last tile of a row length not a multiple of
-        // 4 ends at column `n` and starts with columns already added (`first..4` are new).
-        let jj = j.min(n - LANES);
-        let first = j - jj;
-        // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted), so
-        // every 4-entry load is within `m[..n·n]`.
+    // Adds the columns `jj..jj + 4` of the four rows, column `jj + t`'s terms masked by
+    // `keep[t]`. A masked `+0` leaves the sums as they are: they start at `+0` and a sum of
+    // finite or infinite terms rounded to nearest is never `−0` unless both addends are.
+    macro_rules! tile {
+        ($jj:expr, $keep:expr) => {{
+        let (jj, keep): (usize, Option<[__m256d; LANES]>) = ($jj, $keep);
+        // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted here and
+        // by the callers' `jj + 4 ≤ n`), so every 4-entry load is within `m[..n·n]` and
+        // every `dx[jj + t]` within `dx[..n]`.
         let (a0, a1, a2, a3) = unsafe {
             (
                 _mm256_loadu_pd(p.add(k * n + jj)),
@@ -242,21 +243,39 @@ pub(super) unsafe fn row_block(m: &[f64], dx: &[f64], n: usize, k: usize) -> (__
             _mm256_permute2f128_pd::<0x31>(lo01, lo23),
             _mm256_permute2f128_pd::<0x31>(hi01, hi23),
         ];
-        for (t, col) in cols.into_iter().enumerate().skip(first) {
-            let c = jj + t;
-            let x = _mm256_set1_pd(dx[c]);
-            let (mut prod, mut square) = (_mm256_mul_pd(col, x), _mm256_mul_pd(col, col));
-            if c < k + LANES - 1 {
-                // Lane `i` holds row `k + i`, whose entries start at column `k + i`.
-                // SAFETY: `c − k < 3` picks one of the 4-entry rows of `ROW_LANES`.
-                let keep = unsafe { _mm256_loadu_pd(ROW_LANES[c - k].as_ptr()) };
-                prod = _mm256_and_pd(prod, keep);
-                square = _mm256_and_pd(square, keep);
+        for t in 0..LANES {
+            // SAFETY: see above.
+            let x = unsafe { _mm256_broadcast_sd(&*x_p.add(jj + t)) };
+            let (mut prod, mut square) = (_mm256_mul_pd(cols[t], x), _mm256_mul_pd(cols[t], cols[t]));
+            if let Some(keep) = keep {
+                prod = _mm256_and_pd(prod, keep[t]);
+                square = _mm256_and_pd(square, keep[t]);
             }
             mdx = _mm256_add_pd(mdx, prod);
             sq = _mm256_add_pd(sq, square);
         }
+    }};
+    }
+    // Lane `i` holds row `k + i`, whose entries start at column `k + i`.
+    let ones = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    let [r0, r1, r2] = ROW_LANES;
+    // SAFETY: 4-entry arrays.
+    let rows = unsafe {
+        [_mm256_loadu_pd(r0.as_ptr()), _mm256_loadu_pd(r1.as_ptr()), _mm256_loadu_pd(r2.as_ptr())]
+    };
+    tile!(k, Some([rows[0], rows[1], rows[2], ones]));
+    let mut j = k + LANES;
+    while j + LANES <= n {
+        tile!(j, None);
         j += LANES;
+    }
+    if j < n {
+        // The row's last columns, `j..n`: the tile ending at column `n`, its columns left
+        // of `j` (already added) masked.
+        let jj = n - LANES;
+        let zero = _mm256_setzero_pd();
+        let column = [0, 1, 2, 3].map(|t| if jj + t >= j { ones } else { zero });
+        tile!(jj, Some(column));
     }
     (mdx, sq)
 }
