@@ -199,6 +199,141 @@ fn pair_block<const B: usize>(
     (acc0, acc1)
 }
 
+/// One pass of two output rows over columns `c..c + 4·$v` in AVX registers, `$v` partial
+/// sums per row: row `r` sums `a[base_r + j·stride] · b[j·n + c..]` over `j ∈ lo..hi`, row 0
+/// first the single term `j = head0`, row 1 last `j = tail1` (a [`Pair`] spelled out),
+/// then stores the sums to `out0`, `out1` at column `c`. The same products and sums in the
+/// same order as [`pair_block`]. To be expanded in an `unsafe` AVX function whose
+/// arguments make every index in bounds.
+#[cfg(target_arch = "x86_64")]
+macro_rules! pair_pass_avx {
+    ($v:literal, ($ap:expr, $base0:expr, $base1:expr, $stride:expr),
+     ($bp:expr, $n:expr, $c:expr), ($head0:expr, $lo:expr, $hi:expr, $tail1:expr),
+     ($out0:expr, $out1:expr)) => {{
+        use std::arch::x86_64::*;
+        let (ap, bp, n, c, stride) = ($ap, $bp, $n, $c, $stride);
+        let (base0, base1): (usize, usize) = ($base0, $base1);
+        let (mut acc0, mut acc1) = ([_mm256_setzero_pd(); $v], [_mm256_setzero_pd(); $v]);
+        let head0: Option<usize> = $head0;
+        let tail1: Option<usize> = $tail1;
+        if let Some(j) = head0 {
+            let x = _mm256_broadcast_sd(&*ap.add(base0 + j * stride));
+            for v in 0..$v {
+                let r = _mm256_loadu_pd(bp.add(j * n + c + 4 * v));
+                acc0[v] = _mm256_add_pd(acc0[v], _mm256_mul_pd(x, r));
+            }
+        }
+        for j in $lo..$hi {
+            let x0 = _mm256_broadcast_sd(&*ap.add(base0 + j * stride));
+            let x1 = _mm256_broadcast_sd(&*ap.add(base1 + j * stride));
+            for v in 0..$v {
+                let r = _mm256_loadu_pd(bp.add(j * n + c + 4 * v));
+                acc0[v] = _mm256_add_pd(acc0[v], _mm256_mul_pd(x0, r));
+                acc1[v] = _mm256_add_pd(acc1[v], _mm256_mul_pd(x1, r));
+            }
+        }
+        if let Some(j) = tail1 {
+            let x = _mm256_broadcast_sd(&*ap.add(base1 + j * stride));
+            for v in 0..$v {
+                let r = _mm256_loadu_pd(bp.add(j * n + c + 4 * v));
+                acc1[v] = _mm256_add_pd(acc1[v], _mm256_mul_pd(x, r));
+            }
+        }
+        for v in 0..$v {
+            _mm256_storeu_pd($out0.add(c + 4 * v), acc0[v]);
+            _mm256_storeu_pd($out1.add(c + 4 * v), acc1[v]);
+        }
+    }};
+}
+
+/// Every pass of a product whose output rows go in pairs `(i, i + 1)`, `i` even, from
+/// column `i − i mod 4`, in blocks of at most [`MAX_PAIR_BLOCK`] columns, for `n` a
+/// multiple of 4 (so every block is whole registers). `$pass(c, V)` runs one block.
+#[cfg(target_arch = "x86_64")]
+macro_rules! pair_passes_avx {
+    ($n:expr, |$i:ident, $c:ident| $pass:ident!($($args:tt)*)) => {{
+        let n = $n;
+        let mut $i = 0;
+        while $i < n {
+            let mut $c = $i - $i % 4;
+            while n - $c > MAX_PAIR_BLOCK {
+                $pass!(6, $($args)*);
+                $c += MAX_PAIR_BLOCK;
+            }
+            match (n - $c) / 4 {
+                1 => $pass!(1, $($args)*),
+                2 => $pass!(2, $($args)*),
+                3 => $pass!(3, $($args)*),
+                4 => $pass!(4, $($args)*),
+                5 => $pass!(5, $($args)*),
+                _ => $pass!(6, $($args)*),
+            }
+            $i += 2;
+        }
+    }};
+}
+
+/// The row pairs of [`gram_upper_tri`] in AVX registers, `n` a multiple of 4: the generic
+/// passes ([`pair_rows`]) compile to split registers and spilled epilogues, about 130
+/// instructions per pass besides the loop at `n = 20`. Same sums in the same order.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[allow(unsafe_code)]
+unsafe fn gram_pairs_avx(m: &[f64], n: usize, d: &mut [f64]) {
+    assert!(n.is_multiple_of(4) && m.len() >= n * n && d.len() >= n * n);
+    let (mp, dp) = (m.as_ptr(), d.as_mut_ptr());
+    // SAFETY: row `i` (even, `i + 1 < n`) reads `M_ji`, `M_j(i+1)` and row `j` of `M` from
+    // column `c` for `j ≤ i + 1 < n`, writes rows `i`, `i + 1` of `D` from column `c`, all
+    // blocks ending at or before column `n`: within `n·n`.
+    unsafe {
+        macro_rules! gram_pass {
+            ($v:literal, $i:ident, $c:ident) => {
+                pair_pass_avx!(
+                    $v,
+                    (mp, $i, $i + 1, n),
+                    (mp, n, $c),
+                    (None, 0, $i + 1, Some($i + 1)),
+                    (dp.add($i * n), dp.add(($i + 1) * n))
+                )
+            };
+        }
+        pair_passes_avx!(n, |i, c| gram_pass!(i, c));
+    }
+}
+
+/// The row pairs of [`tri_times_sym_upper`] in AVX registers, `n` a multiple of 4 (see
+/// [`gram_pairs_avx`]).
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[allow(unsafe_code)]
+unsafe fn product_pairs_avx(m: &[f64], d: &[f64], n: usize, out: &mut [f64]) {
+    assert!(n.is_multiple_of(4) && m.len() >= n * n && d.len() >= n * n && out.len() >= n * n);
+    let (mp, dp, op) = (m.as_ptr(), d.as_ptr(), out.as_mut_ptr());
+    // SAFETY: rows `k`, `k + 1 < n` read `M_kj`, `M_(k+1)j` and row `j < n` of `D` from
+    // column `c`, write rows `k`, `k + 1` of `out` from column `c`, all blocks ending at or
+    // before column `n`: within `n·n`.
+    unsafe {
+        macro_rules! product_pass {
+            ($v:literal, $k:ident, $c:ident) => {
+                pair_pass_avx!(
+                    $v,
+                    (mp, $k * n, ($k + 1) * n, 1),
+                    (dp, n, $c),
+                    (Some($k), $k + 1, n, None),
+                    (op.add($k * n), op.add(($k + 1) * n))
+                )
+            };
+        }
+        pair_passes_avx!(n, |k, c| product_pass!(k, c));
+    }
+}
+
 /// Rows `i` and `i + 1` of `out` (row-major, `n` wide) as two slices.
 fn two_rows(out: &mut [f64], n: usize, i: usize) -> [&mut [f64]; 2] {
     let (r0, r1) = out[i * n..(i + 2) * n].split_at_mut(n);
@@ -211,7 +346,18 @@ fn two_rows(out: &mut [f64], n: usize, i: usize) -> [&mut [f64]; 2] {
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
     let (m, d) = (&m[..n * n], &mut d[..n * n]);
+    let avx = multiversion::target::target_cfg_f!(target_feature = "avx");
     let mut i = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx && n.is_multiple_of(4) {
+        // SAFETY: this version of the function runs only on CPUs with AVX (the
+        // `multiversion` dispatch detected it).
+        #[allow(unsafe_code)]
+        unsafe {
+            gram_pairs_avx(m, n, d)
+        };
+        i = n;
+    }
     while i < n {
         let c0 = i - i % 4;
         if i + 1 < n {
@@ -238,7 +384,7 @@ pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
         let r0 = 4 * g;
         for c0 in (0..r0).step_by(4) {
             #[cfg(target_arch = "x86_64")]
-            if r0 + 4 <= n && multiversion::target::target_cfg_f!(target_feature = "avx") {
+            if r0 + 4 <= n && avx {
                 // SAFETY: this version of the function runs only on CPUs with AVX (the
                 // `multiversion` dispatch detected it).
                 #[allow(unsafe_code)]
@@ -313,6 +459,15 @@ unsafe fn transpose_tile_avx(d: &mut [f64], n: usize, r: usize, c: usize) {
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
 pub(crate) fn tri_times_sym_upper(m: &[f64], d: &[f64], n: usize, out: &mut [f64]) {
     let (m, d, out) = (&m[..n * n], &d[..n * n], &mut out[..n * n]);
+    #[cfg(target_arch = "x86_64")]
+    if multiversion::target::target_cfg_f!(target_feature = "avx") && n.is_multiple_of(4) {
+        // SAFETY: as in `gram_upper_tri`.
+        #[allow(unsafe_code)]
+        unsafe {
+            product_pairs_avx(m, d, n, out)
+        };
+        return;
+    }
     let mut k = 0;
     while k < n {
         let c0 = k - k % 4;
