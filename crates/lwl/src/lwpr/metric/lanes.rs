@@ -358,7 +358,12 @@ mod tests {
                     for i in 0..4 {
                         let (want_v, want_sq) = row_scalar(&m, &dx, n, k + i);
                         assert_eq!(v[i].to_bits(), want_v.to_bits(), "M dx, n {n}, row {}", k + i);
-                        assert_eq!(sq[i].to_bits(), want_sq.to_bits(), "‖m‖², n {n}, row {}", k + i);
+                        assert_eq!(
+                            sq[i].to_bits(),
+                            want_sq.to_bits(),
+                            "‖m‖², n {n}, row {}",
+                            k + i
+                        );
                     }
                     blocks += 1;
                 }

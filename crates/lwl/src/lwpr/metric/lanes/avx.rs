@@ -3,8 +3,7 @@
 #![allow(unsafe_code)]
 
 use super::{
-    LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, Window, diagonal_limit, redo_slow,
-    row_scalar,
+    LOG_ALPHA_MAX, LOG_ALPHA_MIN, Rows, TAYLOR_LIMIT, Window, diagonal_limit, redo_slow, row_scalar,
 };
 use crate::lwpr::metric::{GradientTerms, StepRule};
 use std::arch::x86_64::*;
@@ -184,7 +183,7 @@ pub(super) unsafe fn step_rows(
                     let chunk = (k, n, w, diag_limit);
                     redo_slow(rule, chunk, &gs, &g2s, redo as u32, m, alpha, meta_h);
                 }
-}};
+            }};
         }
         // The chunks of `windows(n, k, LANES)`: the first (with the diagonal), the full
         // ones, and the last one when it overlaps its predecessor.
@@ -223,38 +222,39 @@ pub(super) unsafe fn row_block(m: &[f64], dx: &[f64], n: usize, k: usize) -> (__
     // finite or infinite terms rounded to nearest is never `−0` unless both addends are.
     macro_rules! tile {
         ($jj:expr, $keep:expr) => {{
-        let (jj, keep): (usize, Option<[__m256d; LANES]>) = ($jj, $keep);
-        // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted here and
-        // by the callers' `jj + 4 ≤ n`), so every 4-entry load is within `m[..n·n]` and
-        // every `dx[jj + t]` within `dx[..n]`.
-        let (a0, a1, a2, a3) = unsafe {
-            (
-                _mm256_loadu_pd(p.add(k * n + jj)),
-                _mm256_loadu_pd(p.add((k + 1) * n + jj)),
-                _mm256_loadu_pd(p.add((k + 2) * n + jj)),
-                _mm256_loadu_pd(p.add((k + 3) * n + jj)),
-            )
-        };
-        let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
-        let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
-        let cols = [
-            _mm256_permute2f128_pd::<0x20>(lo01, lo23),
-            _mm256_permute2f128_pd::<0x20>(hi01, hi23),
-            _mm256_permute2f128_pd::<0x31>(lo01, lo23),
-            _mm256_permute2f128_pd::<0x31>(hi01, hi23),
-        ];
-        for t in 0..LANES {
-            // SAFETY: see above.
-            let x = unsafe { _mm256_broadcast_sd(&*x_p.add(jj + t)) };
-            let (mut prod, mut square) = (_mm256_mul_pd(cols[t], x), _mm256_mul_pd(cols[t], cols[t]));
-            if let Some(keep) = keep {
-                prod = _mm256_and_pd(prod, keep[t]);
-                square = _mm256_and_pd(square, keep[t]);
+            let (jj, keep): (usize, Option<[__m256d; LANES]>) = ($jj, $keep);
+            // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted here and
+            // by the callers' `jj + 4 ≤ n`), so every 4-entry load is within `m[..n·n]` and
+            // every `dx[jj + t]` within `dx[..n]`.
+            let (a0, a1, a2, a3) = unsafe {
+                (
+                    _mm256_loadu_pd(p.add(k * n + jj)),
+                    _mm256_loadu_pd(p.add((k + 1) * n + jj)),
+                    _mm256_loadu_pd(p.add((k + 2) * n + jj)),
+                    _mm256_loadu_pd(p.add((k + 3) * n + jj)),
+                )
+            };
+            let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+            let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+            let cols = [
+                _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+                _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+                _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+                _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+            ];
+            for t in 0..LANES {
+                // SAFETY: see above.
+                let x = unsafe { _mm256_broadcast_sd(&*x_p.add(jj + t)) };
+                let (mut prod, mut square) =
+                    (_mm256_mul_pd(cols[t], x), _mm256_mul_pd(cols[t], cols[t]));
+                if let Some(keep) = keep {
+                    prod = _mm256_and_pd(prod, keep[t]);
+                    square = _mm256_and_pd(square, keep[t]);
+                }
+                mdx = _mm256_add_pd(mdx, prod);
+                sq = _mm256_add_pd(sq, square);
             }
-            mdx = _mm256_add_pd(mdx, prod);
-            sq = _mm256_add_pd(sq, square);
-        }
-    }};
+        }};
     }
     // Lane `i` holds row `k + i`, whose entries start at column `k + i`.
     let ones = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
