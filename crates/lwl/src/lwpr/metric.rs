@@ -8,6 +8,7 @@ use super::params::LwprParams;
 use crate::kernel::Kernel;
 use serde::{Deserialize, Serialize};
 
+pub(crate) mod lane_update;
 mod lanes;
 
 /// Scratch buffers of the metric update, sized once per model.

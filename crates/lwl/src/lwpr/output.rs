@@ -6,6 +6,7 @@ use super::blocks::{
     tri_len,
 };
 use super::field::{Dim, Field, with_dim};
+use super::metric::lane_update::{self, BATCH, Batch, update_batch};
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
@@ -534,7 +535,10 @@ impl OutputModel {
         s.active.clear();
         let active = &mut s.active;
         let confined = collect_active(self, diag, &s.xn, q_lim, &mut s.dx, *hint, active);
-        for &(k, q) in s.active.iter() {
+        let batched = lane_update::applies(p, n);
+        let mut batch = Batch::default();
+        for j in 0..s.active.len() {
+            let (k, q) = s.active[j];
             let w = p.kernel.weight(q);
             if w <= p.cutoff {
                 continue;
@@ -545,36 +549,29 @@ impl OutputModel {
             } else if w > second_w {
                 (second_w, second_i) = (w, k);
             }
-            let f = &mut self.fields[k];
-            let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
-            for i in 0..n {
-                dx[i] = xn[i] - c[i];
-            }
-            f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
-            if f.trustworthy {
-                sw += w;
-                swy += w * (yn - s.trace.res[f.n_used()]);
-            }
-            f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
-            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
-            f.anneal_lambda(p.tau_lambda, p.final_lambda);
-            self.trusted[k] = f.trustworthy;
-            if diag {
-                // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
-                self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
-                self.nb.on_metric(n, k, &self.centers, &self.diags);
-                if n >= BLOCKED_FROM {
-                    self.refresh_block_d(k);
-                } else {
-                    self.small.set_d(n, k, &f.metric.d()[..n]);
+            if batched {
+                // Fields join a batch in order; one that cannot ends it first, so that the
+                // bookkeeping below still runs in field order.
+                let f = &self.fields[k];
+                let r = f.proj.len();
+                let fits = f.metric.is_diagonal() && (1..=n).contains(&r);
+                if !fits || !batch.fits(r) {
+                    self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
                 }
-            } else if n >= BLOCKED_FROM {
-                self.refresh_block_m(k);
+                if fits {
+                    batch.push(k, q, w, r);
+                    if batch.len == BATCH {
+                        self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
+                    }
+                    continue;
+                }
             }
-            if n >= BLOCKED_FROM {
-                self.refresh_lin(k);
+            if let Some(fit) = self.update_field(d, k, q, w, yn, p, s) {
+                sw += w;
+                swy += w * fit;
             }
         }
+        self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
         *hint = best_i;
         if best_w <= p.w_gen {
             let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
@@ -602,6 +599,98 @@ impl OutputModel {
             *hint = if keep > victim { keep - 1 } else { keep };
         }
         (if sw > 0.0 { swy / sw } else { 0.0 }, confined)
+    }
+
+    /// One active field's update by the per-field code: regression, metric, projections,
+    /// λ; returns the prediction `y − res` of the updated field if it is trustworthy.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
+    fn update_field<D: Dim>(
+        &mut self,
+        d: D,
+        k: usize,
+        q: f64,
+        w: f64,
+        yn: f64,
+        p: &LwprParams,
+        s: &mut UpdateScratch,
+    ) -> Option<f64> {
+        let n = d.n();
+        let f = &mut self.fields[k];
+        let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
+        for i in 0..n {
+            dx[i] = xn[i] - c[i];
+        }
+        f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
+        let fit = f.trustworthy.then(|| yn - s.trace.res[f.n_used()]);
+        f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
+        f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+        f.anneal_lambda(p.tau_lambda, p.final_lambda);
+        self.field_changed(d, p.diag_only, k);
+        fit
+    }
+
+    /// Updates the fields of `batch` at once (`lane_update.rs`), then, field by field in
+    /// order, the blend sums `(Σw, Σwy)`, projections and screening copies, as
+    /// [`OutputModel::update_field`] would; empties the batch.
+    #[inline(always)]
+    fn flush_batch<D: Dim>(
+        &mut self,
+        d: D,
+        batch: &mut Batch,
+        yn: f64,
+        p: &LwprParams,
+        s: &mut UpdateScratch,
+        (sw, swy): (&mut f64, &mut f64),
+    ) {
+        if batch.len == 0 {
+            return;
+        }
+        let b = std::mem::take(batch);
+        let Some(fit) = update_batch(&mut self.fields, &b, d.n(), &s.xn, yn, p) else {
+            // No kernel (fields join only with 1-n projections, n ≤ 4, and AVX).
+            for l in 0..b.len {
+                if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
+                    *sw += b.w[l];
+                    *swy += b.w[l] * fit;
+                }
+            }
+            return;
+        };
+        for l in 0..b.len {
+            let (k, w) = (b.k[l], b.w[l]);
+            let f = &mut self.fields[k];
+            if f.trustworthy {
+                *sw += w;
+                *swy += w * fit[l];
+            }
+            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+            self.field_changed(d, true, k);
+        }
+    }
+
+    /// Refreshes what is derived from field `k` after its update: trust flag, screening
+    /// copies, neighbour lists, linear form.
+    #[inline(always)]
+    fn field_changed<D: Dim>(&mut self, d: D, diag: bool, k: usize) {
+        let n = d.n();
+        let f = &self.fields[k];
+        self.trusted[k] = f.trustworthy;
+        if diag {
+            // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
+            self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
+            self.nb.on_metric(n, k, &self.centers, &self.diags);
+            if n >= BLOCKED_FROM {
+                self.refresh_block_d(k);
+            } else {
+                self.small.set_d(n, k, &f.metric.d()[..n]);
+            }
+        } else if n >= BLOCKED_FROM {
+            self.refresh_block_m(k);
+        }
+        if n >= BLOCKED_FROM {
+            self.refresh_lin(k);
+        }
     }
 }
 
