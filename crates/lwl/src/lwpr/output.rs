@@ -1030,6 +1030,97 @@ mod tests {
         }
     }
 
+    /// The batched update (`lane_update.rs`, 4 fields per AVX lane set) learns bit for bit
+    /// what the per-field code learns: 1-4 inputs, both kernels, one and two outputs, with
+    /// fields created and pruned, steps refused (α halved), projections added (batches of
+    /// mixed projection counts split) and partial batches; predictions and the serialised
+    /// models compared exactly after every sample.
+    #[test]
+    fn lane_batches_learn_the_per_field_bits() {
+        use super::super::metric::lane_update::tests::{LANES_RUN, PER_FIELD_ONLY};
+        use crate::Kernel;
+        use rand::{RngExt, SeedableRng};
+        if !lane_update::applies(&LwprParams::new(2, 1), 2) {
+            eprintln!("no AVX: the batched update does not run on this CPU");
+            return;
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        // Shortest round-trip decimals: equal strings, equal bits.
+        let json = |o: &OutputModel| serde_json::to_string(o).unwrap();
+        let mut coverage = Vec::new();
+        for n in 1..=4 {
+            let (mut created, mut pruned, mut refused, mut max_proj) = (0, 0, 0, 0);
+            // Wiggly data: fields created, pruned, projections added; a smooth function and
+            // wide fields: large widening steps are refused.
+            for (kernel, init_d, alpha, smooth) in [
+                (Kernel::Gaussian, 30.0, 2000.0, false),
+                (Kernel::BiSquare, 30.0, 2000.0, false),
+                (Kernel::Gaussian, 5.0, 1e6, true),
+            ] {
+                let p = LwprParams::new(n, 1)
+                    .init_d(init_d)
+                    .init_alpha(alpha)
+                    .w_gen(0.3)
+                    .w_prune(0.6)
+                    .kernel(kernel);
+                assert!(lane_update::applies(&p, n));
+                let init = p.initial_metric().unwrap();
+                let (mut lanes, mut fields) = (OutputModel::new(n), OutputModel::new(n));
+                let (mut s1, mut s2) = (scratch(&p), scratch(&p));
+                LANES_RUN.set(0);
+                for step in 0..3000 {
+                    let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let y = if smooth {
+                        0.5 * x.iter().sum::<f64>() + 0.01 * rng.random_range(-1.0..1.0)
+                    } else {
+                        (5.0 * x[0]).sin() * x.iter().sum::<f64>().cos()
+                            + 0.1 * rng.random_range(-1.0..1.0)
+                    };
+                    s1.xn.copy_from_slice(&x);
+                    s2.xn.copy_from_slice(&x);
+                    let before = fields.fields.len();
+                    PER_FIELD_ONLY.set(false);
+                    let a = lanes.update(y, &p, &init, &mut s1, &mut { NO_HINT }).0;
+                    PER_FIELD_ONLY.set(true);
+                    let b = fields.update(y, &p, &init, &mut s2, &mut { NO_HINT }).0;
+                    PER_FIELD_ONLY.set(false);
+                    assert_eq!(a.to_bits(), b.to_bits(), "n {n} {kernel:?} step {step}");
+                    created += usize::from(fields.fields.len() > before);
+                    pruned += usize::from(fields.fields.len() < before);
+                    // A refused step halves α (fixed otherwise without IDBD).
+                    refused += fields.fields.iter().flat_map(|f| &f.alpha).filter(|&&a| a < alpha).count();
+                    max_proj = fields.fields.iter().map(|f| f.n_proj()).max().unwrap().max(max_proj);
+                    if step % 50 == 0 {
+                        assert_eq!(json(&lanes), json(&fields), "n {n} {kernel:?} step {step}");
+                    }
+                }
+                assert_eq!(json(&lanes), json(&fields), "n {n} {kernel:?}");
+                assert!(lanes.derived_consistent());
+                assert!(LANES_RUN.get() > 1000, "n {n} {kernel:?}: {} in lanes", LANES_RUN.get());
+            }
+            eprintln!(
+                "n {n}: created {created}, pruned {pruned}, refused {refused}, projections {max_proj}"
+            );
+            coverage.push(created > 5 && pruned > 0 && refused > 0 && (n < 3 || max_proj > 2));
+        }
+        assert!(coverage.iter().all(|&c| c), "{coverage:?}");
+        // Two outputs through the public API.
+        let p = LwprParams::new(2, 2).init_d(50.0).init_alpha(250.0).w_gen(0.2).w_prune(0.7);
+        let (mut lanes, mut fields) = (p.clone().build().unwrap(), p.build().unwrap());
+        let (mut ya, mut yb) = ([0.0; 2], [0.0; 2]);
+        for _ in 0..3000 {
+            let x: [f64; 2] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let y = [(4.0 * x[0]).sin() + x[1], (x[0] * x[1] * 8.0).exp().min(3.0)];
+            PER_FIELD_ONLY.set(false);
+            lanes.update(&x, &y, &mut ya).unwrap();
+            PER_FIELD_ONLY.set(true);
+            fields.update(&x, &y, &mut yb).unwrap();
+            PER_FIELD_ONLY.set(false);
+            assert_eq!(ya.map(f64::to_bits), yb.map(f64::to_bits));
+        }
+        assert_eq!(serde_json::to_string(&lanes).unwrap(), serde_json::to_string(&fields).unwrap());
+    }
+
     #[test]
     fn of_two_fields_activated_above_w_prune_the_smaller_one_goes() {
         let p = LwprParams::new(1, 1).init_d(1.0).w_gen(0.2).w_prune(0.6).update_d(false);

@@ -251,6 +251,8 @@ pub(crate) fn update_batch(
     if !avx_available() {
         return None;
     }
+    #[cfg(test)]
+    tests::LANES_RUN.set(tests::LANES_RUN.get() + b.len);
     #[cfg(target_arch = "x86_64")]
     {
         macro_rules! run {
@@ -486,5 +488,7 @@ pub(crate) mod tests {
     thread_local! {
         /// Forces the per-field update (the oracle of the batched one) on this thread.
         pub(crate) static PER_FIELD_ONLY: Cell<bool> = const { Cell::new(false) };
+        /// Fields updated in lanes on this thread.
+        pub(crate) static LANES_RUN: Cell<usize> = const { Cell::new(0) };
     }
 }
