@@ -122,14 +122,13 @@ impl<const N: usize> ProjLanes<N> {
 
     #[inline(always)]
     fn load(&mut self, l: usize, pj: &Projection) {
-        let (u, sz, p) = (&pj.u[..N], &pj.sz[..N], &pj.p[..N]);
+        // `u_norm`, `p` and `β` are not read: the update recomputes them before any use.
+        let (u, sz) = (&pj.u[..N], &pj.sz[..N]);
         for i in 0..N {
-            (self.u[i][l], self.sz[i][l], self.p[i][l]) = (u[i], sz[i], p[i]);
+            (self.u[i][l], self.sz[i][l]) = (u[i], sz[i]);
         }
-        self.u_norm[l] = pj.u_norm;
         self.ss[l] = pj.ss;
         self.sr[l] = pj.sr;
-        self.beta[l] = pj.beta;
         self.sse[l] = pj.sse;
         self.w_sum[l] = pj.w_sum;
         self.n_data[l] = pj.n_data;
@@ -172,6 +171,8 @@ struct FieldLanes<const N: usize, const R: usize> {
     beta0: L,
     sum_e2: L,
     sum_e_cv2: L,
+    /// Whether the lane took a metric step (changed `M`, `D`, `α`).
+    go: [bool; BATCH],
     proj: [ProjLanes<N>; R],
 }
 
@@ -188,16 +189,17 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
         beta0: Z,
         sum_e2: Z,
         sum_e_cv2: Z,
+        go: [false; BATCH],
         proj: [ProjLanes::ZERO; R],
     };
 
     #[inline(always)]
     fn load(&mut self, l: usize, f: &Field) {
-        let (c, x0, m, d) = (&f.c[..N], &f.x0[..N], &f.metric.m()[..N], &f.metric.d()[..N]);
-        let alpha = &f.alpha[..N];
+        // `D` is not read: only a lane that steps writes `M`, `D` and `α` back.
+        let (c, x0, m, alpha) = (&f.c[..N], &f.x0[..N], &f.metric.m()[..N], &f.alpha[..N]);
         for i in 0..N {
             (self.c[i][l], self.x0[i][l]) = (c[i], x0[i]);
-            (self.m[i][l], self.d[i][l], self.alpha[i][l]) = (m[i], d[i], alpha[i]);
+            (self.m[i][l], self.alpha[i][l]) = (m[i], alpha[i]);
         }
         self.lambda[l] = f.lambda;
         self.w_sum[l] = f.w_sum;
@@ -216,10 +218,12 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
         for i in 0..N {
             x0[i] = self.x0[i][l];
         }
-        let (m, d) = f.metric.diagonal_mut();
-        let (m, d, alpha) = (&mut m[..N], &mut d[..N], &mut f.alpha[..N]);
-        for i in 0..N {
-            (m[i], d[i], alpha[i]) = (self.m[i][l], self.d[i][l], self.alpha[i][l]);
+        if self.go[l] {
+            let (m, d) = f.metric.diagonal_mut();
+            let (m, d, alpha) = (&mut m[..N], &mut d[..N], &mut f.alpha[..N]);
+            for i in 0..N {
+                (m[i], d[i], alpha[i]) = (self.m[i][l], self.d[i][l], self.alpha[i][l]);
+            }
         }
         f.lambda = self.lambda[l];
         f.w_sum = self.w_sum[l];
@@ -429,8 +433,8 @@ fn update_lanes<const N: usize, const R: usize>(
         active[l] = any;
     }
 
-    // The metric step, as the diagonal branch of `Field::update_metric_in` (a lane that
-    // takes no step keeps `M`, `D` and `α`).
+    // The metric step, as the diagonal branch of `Field::update_metric_in` (computed in
+    // every lane; a lane that takes no step keeps its field's `M`, `D` and `α`).
     let base = StepRule {
         meta: false,
         meta_rate: p.meta_rate,
@@ -463,10 +467,11 @@ fn update_lanes<const N: usize, const R: usize>(
             let g = transient * (dj_dw[l] * dw + pen_scale * 4.0 * mi * mi * mi);
             let mut alpha = st.alpha[i][l];
             let m_new = mi - rule.step(g, 0.0, rule.diagonal_limit(mi), mi, &mut alpha, None);
-            st.m[i][l] = if go { m_new } else { mi };
-            st.d[i][l] = if go { m_new * m_new } else { st.d[i][l] };
-            st.alpha[i][l] = if go { alpha } else { st.alpha[i][l] };
+            st.m[i][l] = m_new;
+            st.d[i][l] = m_new * m_new;
+            st.alpha[i][l] = alpha;
         }
+        st.go[l] = go;
     }
 
     // `Field::anneal_lambda`.
