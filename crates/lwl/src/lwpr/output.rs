@@ -647,8 +647,12 @@ impl OutputModel {
             return;
         }
         let b = std::mem::take(batch);
-        let Some(fit) = update_batch(&mut self.fields, &b, d.n(), &s.xn, yn, p) else {
-            // No kernel (fields join only with 1-n projections, n ≤ 4, and AVX).
+        // A lone field costs less by itself than a batch of padding (cross2d: about 900
+        // instructions against 1,500).
+        let lanes =
+            if b.len > 1 { update_batch(&mut self.fields, &b, d.n(), &s.xn, yn, p) } else { None };
+        let Some(fit) = lanes else {
+            // One field, or no kernel (1-n projections with n ≤ 4, and AVX).
             for l in 0..b.len {
                 if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
                     *sw += b.w[l];
@@ -1088,8 +1092,10 @@ mod tests {
                     created += usize::from(fields.fields.len() > before);
                     pruned += usize::from(fields.fields.len() < before);
                     // A refused step halves α (fixed otherwise without IDBD).
-                    refused += fields.fields.iter().flat_map(|f| &f.alpha).filter(|&&a| a < alpha).count();
-                    max_proj = fields.fields.iter().map(|f| f.n_proj()).max().unwrap().max(max_proj);
+                    refused +=
+                        fields.fields.iter().flat_map(|f| &f.alpha).filter(|&&a| a < alpha).count();
+                    max_proj =
+                        fields.fields.iter().map(|f| f.n_proj()).max().unwrap().max(max_proj);
                     if step % 50 == 0 {
                         assert_eq!(json(&lanes), json(&fields), "n {n} {kernel:?} step {step}");
                     }

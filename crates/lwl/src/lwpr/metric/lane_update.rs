@@ -378,11 +378,8 @@ fn update_lanes<const N: usize, const R: usize>(
         }
         res_last[l] = res;
         // `Field::n_used`: the newest projection only once it has seen more than 2n samples.
-        let res_used = if R > 1 && st.proj[R - 1].n_data[l] <= 2.0 * n_f {
-            res_at[R - 1][l]
-        } else {
-            res
-        };
+        let res_used =
+            if R > 1 && st.proj[R - 1].n_data[l] <= 2.0 * n_f { res_at[R - 1][l] } else { res };
         fit[l] = y - res_used;
     }
 
