@@ -69,7 +69,7 @@ pub(crate) struct Batch {
 }
 
 impl Batch {
-    /// Whether field `k` with `r` projections can join (same count as those already in).
+    /// Whether a field with `r` projections can join (the count of those already in).
     #[inline(always)]
     pub(crate) fn fits(&self, r: usize) -> bool {
         self.len == 0 || self.r == r
