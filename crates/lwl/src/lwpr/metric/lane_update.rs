@@ -83,12 +83,43 @@ impl Batch {
     }
 }
 
-/// One projection's state, lane by lane.
+/// Largest input dimension (and number of projections) of a batch.
+const MAX_N: usize = 4;
+
+/// The lane state of [`update_batch`], allocated once per output (no state of the model:
+/// every clone starts afresh and any two compare equal).
+pub(crate) struct LaneScratch(Box<FieldLanes>);
+
+impl Default for LaneScratch {
+    fn default() -> Self {
+        LaneScratch(Box::new(FieldLanes::ZERO))
+    }
+}
+
+impl Clone for LaneScratch {
+    fn clone(&self) -> Self {
+        LaneScratch::default()
+    }
+}
+
+impl PartialEq for LaneScratch {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for LaneScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LaneScratch")
+    }
+}
+
+/// One projection's state, lane by lane (the first `n` entries of each vector used).
 #[derive(Clone, Copy)]
-struct ProjLanes<const N: usize> {
-    u: [L; N],
-    sz: [L; N],
-    p: [L; N],
+struct ProjLanes {
+    u: [L; MAX_N],
+    sz: [L; MAX_N],
+    p: [L; MAX_N],
     u_norm: L,
     ss: L,
     sr: L,
@@ -102,11 +133,11 @@ struct ProjLanes<const N: usize> {
     r: L,
 }
 
-impl<const N: usize> ProjLanes<N> {
+impl ProjLanes {
     const ZERO: Self = ProjLanes {
-        u: [Z; N],
-        sz: [Z; N],
-        p: [Z; N],
+        u: [Z; MAX_N],
+        sz: [Z; MAX_N],
+        p: [Z; MAX_N],
         u_norm: Z,
         ss: Z,
         sr: Z,
@@ -121,7 +152,7 @@ impl<const N: usize> ProjLanes<N> {
     };
 
     #[inline(always)]
-    fn load(&mut self, l: usize, pj: &Projection) {
+    fn load<const N: usize>(&mut self, l: usize, pj: &Projection) {
         // `u_norm`, `p` and `β` are not read: the update recomputes them before any use.
         let (u, sz) = (&pj.u[..N], &pj.sz[..N]);
         for i in 0..N {
@@ -139,7 +170,7 @@ impl<const N: usize> ProjLanes<N> {
     }
 
     #[inline(always)]
-    fn store(&self, l: usize, pj: &mut Projection) {
+    fn store<const N: usize>(&self, l: usize, pj: &mut Projection) {
         let (u, sz, p) = (&mut pj.u[..N], &mut pj.sz[..N], &mut pj.p[..N]);
         for i in 0..N {
             (u[i], sz[i], p[i]) = (self.u[i][l], self.sz[i][l], self.p[i][l]);
@@ -158,13 +189,15 @@ impl<const N: usize> ProjLanes<N> {
     }
 }
 
-/// A field's state, lane by lane.
-struct FieldLanes<const N: usize, const R: usize> {
-    c: [L; N],
-    x0: [L; N],
-    m: [L; N],
-    d: [L; N],
-    alpha: [L; N],
+/// A field's state, lane by lane (the first `n` entries of each vector and the first `r`
+/// projections used): kept between updates by the caller ([`LaneScratch`]), so that it is
+/// not zeroed for every batch; padding lanes hold whatever an earlier batch left.
+pub(crate) struct FieldLanes {
+    c: [L; MAX_N],
+    x0: [L; MAX_N],
+    m: [L; MAX_N],
+    d: [L; MAX_N],
+    alpha: [L; MAX_N],
     lambda: L,
     w_sum: L,
     n_data: L,
@@ -173,16 +206,16 @@ struct FieldLanes<const N: usize, const R: usize> {
     sum_e_cv2: L,
     /// Whether the lane took a metric step (changed `M`, `D`, `α`).
     go: [bool; BATCH],
-    proj: [ProjLanes<N>; R],
+    proj: [ProjLanes; MAX_N],
 }
 
-impl<const N: usize, const R: usize> FieldLanes<N, R> {
+impl FieldLanes {
     const ZERO: Self = FieldLanes {
-        c: [Z; N],
-        x0: [Z; N],
-        m: [Z; N],
-        d: [Z; N],
-        alpha: [Z; N],
+        c: [Z; MAX_N],
+        x0: [Z; MAX_N],
+        m: [Z; MAX_N],
+        d: [Z; MAX_N],
+        alpha: [Z; MAX_N],
         lambda: Z,
         w_sum: Z,
         n_data: Z,
@@ -190,11 +223,11 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
         sum_e2: Z,
         sum_e_cv2: Z,
         go: [false; BATCH],
-        proj: [ProjLanes::ZERO; R],
+        proj: [ProjLanes::ZERO; MAX_N],
     };
 
     #[inline(always)]
-    fn load(&mut self, l: usize, f: &Field) {
+    fn load<const N: usize, const R: usize>(&mut self, l: usize, f: &Field) {
         // `D` is not read: only a lane that steps writes `M`, `D` and `α` back.
         let (c, x0, m, alpha) = (&f.c[..N], &f.x0[..N], &f.metric.m()[..N], &f.alpha[..N]);
         for i in 0..N {
@@ -208,12 +241,12 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
         self.sum_e2[l] = f.sum_e2;
         self.sum_e_cv2[l] = f.sum_e_cv2;
         for (pl, pj) in self.proj.iter_mut().zip(&f.proj[..R]) {
-            pl.load(l, pj);
+            pl.load::<N>(l, pj);
         }
     }
 
     #[inline(always)]
-    fn store(&self, l: usize, f: &mut Field) {
+    fn store<const N: usize, const R: usize>(&self, l: usize, f: &mut Field) {
         let x0 = &mut f.x0[..N];
         for i in 0..N {
             x0[i] = self.x0[i][l];
@@ -233,7 +266,7 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
         f.sum_e_cv2 = self.sum_e_cv2[l];
         f.trustworthy = self.n_data[l] > 2.0 * N as f64;
         for (pl, pj) in self.proj.iter().zip(&mut f.proj[..R]) {
-            pl.store(l, pj);
+            pl.store::<N>(l, pj);
         }
     }
 }
@@ -245,6 +278,7 @@ impl<const N: usize, const R: usize> FieldLanes<N, R> {
 /// changed) without AVX or outside `1 ≤ b.r ≤ n ≤ 4`.
 #[inline(always)]
 pub(crate) fn update_batch(
+    lanes: &mut LaneScratch,
     fields: &mut [Field],
     b: &Batch,
     n: usize,
@@ -262,7 +296,7 @@ pub(crate) fn update_batch(
         macro_rules! run {
             ($n:literal, $r:literal) => {
                 // SAFETY: the CPU supports AVX (checked above).
-                Some(unsafe { update_avx::<$n, $r>(fields, b, x, y, p) })
+                Some(unsafe { update_avx::<$n, $r>(&mut lanes.0, fields, b, x, y, p) })
             };
         }
         match (n, b.r) {
@@ -281,7 +315,7 @@ pub(crate) fn update_batch(
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (fields, b, n, x, y, p);
+        let _ = (lanes, fields, b, n, x, y, p);
         None
     }
 }
@@ -293,19 +327,21 @@ pub(crate) fn update_batch(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 unsafe fn update_avx<const N: usize, const R: usize>(
+    st: &mut FieldLanes,
     fields: &mut [Field],
     b: &Batch,
     x: &[f64],
     y: f64,
     p: &LwprParams,
 ) -> L {
-    update_lanes::<N, R>(fields, b, x, y, p)
+    update_lanes::<N, R>(st, fields, b, x, y, p)
 }
 
-/// The body of [`update_batch`] for `N` inputs and `R` projections. Lanes from `b.len` on
-/// are padding (copies of lane 0, discarded).
+/// The body of [`update_batch`] for `N` inputs and `R` projections, in `st`. Lanes from
+/// `b.len` on are padding (computed on stale values, discarded).
 #[inline(always)]
 fn update_lanes<const N: usize, const R: usize>(
+    st: &mut FieldLanes,
     fields: &mut [Field],
     b: &Batch,
     x: &[f64],
@@ -313,9 +349,8 @@ fn update_lanes<const N: usize, const R: usize>(
     p: &LwprParams,
 ) -> L {
     let x: &[f64; N] = x[..N].try_into().expect("N inputs");
-    let mut st = FieldLanes::<N, R>::ZERO;
-    for l in 0..BATCH {
-        st.load(l, &fields[b.k[if l < b.len { l } else { 0 }]]);
+    for l in 0..b.len {
+        st.load::<N, R>(l, &fields[b.k[l]]);
     }
     let w = b.w;
     let n_f = N as f64;
@@ -478,7 +513,7 @@ fn update_lanes<const N: usize, const R: usize>(
     }
 
     for l in 0..b.len {
-        st.store(l, &mut fields[b.k[l]]);
+        st.store::<N, R>(l, &mut fields[b.k[l]]);
     }
     fit
 }
