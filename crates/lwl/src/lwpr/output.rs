@@ -6,6 +6,7 @@ use super::blocks::{
     tri_len,
 };
 use super::field::{Dim, Field, with_dim};
+use super::metric::lane_update::{self, BATCH, Batch, LaneScratch, update_batch};
 use super::model::UpdateScratch;
 use super::neighbours::Neighbours;
 use super::params::LwprParams;
@@ -48,6 +49,8 @@ pub struct OutputModel {
     /// Neighbour lists (disabled unless [`OutputModel::enable_neighbours`] was called; not
     /// serialised).
     pub(crate) nb: Neighbours,
+    /// The lane state of the batched update (scratch).
+    lanes: LaneScratch,
 }
 
 /// Neighbours of an inactive hint tried as the anchor before falling back to the full scan.
@@ -99,6 +102,7 @@ impl OutputModel {
             lin: Vec::new(),
             small: SmallBlocks::default(),
             nb: Neighbours::default(),
+            lanes: LaneScratch::default(),
         }
     }
 
@@ -534,7 +538,10 @@ impl OutputModel {
         s.active.clear();
         let active = &mut s.active;
         let confined = collect_active(self, diag, &s.xn, q_lim, &mut s.dx, *hint, active);
-        for &(k, q) in s.active.iter() {
+        let batched = lane_update::applies(p, n);
+        let mut batch = Batch::default();
+        for j in 0..s.active.len() {
+            let (k, q) = s.active[j];
             let w = p.kernel.weight(q);
             if w <= p.cutoff {
                 continue;
@@ -545,36 +552,29 @@ impl OutputModel {
             } else if w > second_w {
                 (second_w, second_i) = (w, k);
             }
-            let f = &mut self.fields[k];
-            let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
-            for i in 0..n {
-                dx[i] = xn[i] - c[i];
-            }
-            f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
-            if f.trustworthy {
-                sw += w;
-                swy += w * (yn - s.trace.res[f.n_used()]);
-            }
-            f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
-            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
-            f.anneal_lambda(p.tau_lambda, p.final_lambda);
-            self.trusted[k] = f.trustworthy;
-            if diag {
-                // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
-                self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
-                self.nb.on_metric(n, k, &self.centers, &self.diags);
-                if n >= BLOCKED_FROM {
-                    self.refresh_block_d(k);
-                } else {
-                    self.small.set_d(n, k, &f.metric.d()[..n]);
+            if batched {
+                // Fields join a batch in order; one that cannot ends it first, so that the
+                // bookkeeping below still runs in field order.
+                let f = &self.fields[k];
+                let r = f.proj.len();
+                let fits = f.metric.is_diagonal() && (1..=n).contains(&r);
+                if !fits || !batch.fits(r) {
+                    self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
                 }
-            } else if n >= BLOCKED_FROM {
-                self.refresh_block_m(k);
+                if fits {
+                    batch.push(k, q, w, r);
+                    if batch.len == BATCH {
+                        self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
+                    }
+                    continue;
+                }
             }
-            if n >= BLOCKED_FROM {
-                self.refresh_lin(k);
+            if let Some(fit) = self.update_field(d, k, q, w, yn, p, s) {
+                sw += w;
+                swy += w * fit;
             }
         }
+        self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
         *hint = best_i;
         if best_w <= p.w_gen {
             let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
@@ -602,6 +602,105 @@ impl OutputModel {
             *hint = if keep > victim { keep - 1 } else { keep };
         }
         (if sw > 0.0 { swy / sw } else { 0.0 }, confined)
+    }
+
+    /// One active field's update by the per-field code: regression, metric, projections,
+    /// λ; returns the prediction `y − res` of the updated field if it is trustworthy.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
+    fn update_field<D: Dim>(
+        &mut self,
+        d: D,
+        k: usize,
+        q: f64,
+        w: f64,
+        yn: f64,
+        p: &LwprParams,
+        s: &mut UpdateScratch,
+    ) -> Option<f64> {
+        let n = d.n();
+        let f = &mut self.fields[k];
+        let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
+        for i in 0..n {
+            dx[i] = xn[i] - c[i];
+        }
+        f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
+        let fit = f.trustworthy.then(|| yn - s.trace.res[f.n_used()]);
+        f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
+        f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+        f.anneal_lambda(p.tau_lambda, p.final_lambda);
+        self.field_changed(d, p.diag_only, k);
+        fit
+    }
+
+    /// Updates the fields of `batch` at once (`lane_update.rs`), then, field by field in
+    /// order, the blend sums `(Σw, Σwy)`, projections and screening copies, as
+    /// [`OutputModel::update_field`] would; empties the batch.
+    #[inline(always)]
+    fn flush_batch<D: Dim>(
+        &mut self,
+        d: D,
+        batch: &mut Batch,
+        yn: f64,
+        p: &LwprParams,
+        s: &mut UpdateScratch,
+        (sw, swy): (&mut f64, &mut f64),
+    ) {
+        if batch.len == 0 {
+            return;
+        }
+        let b = std::mem::take(batch);
+        // A lone field costs less by itself than a batch of padding (cross2d: about 900
+        // instructions against 1,500).
+        let lanes = if b.len > 1 {
+            update_batch(&mut self.lanes, &mut self.fields, &b, d.n(), &s.xn, yn, p)
+        } else {
+            None
+        };
+        let Some(fit) = lanes else {
+            // One field, or no kernel (1-n projections with n ≤ 4, and AVX).
+            for l in 0..b.len {
+                if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
+                    *sw += b.w[l];
+                    *swy += b.w[l] * fit;
+                }
+            }
+            return;
+        };
+        for l in 0..b.len {
+            let (k, w) = (b.k[l], b.w[l]);
+            let f = &mut self.fields[k];
+            if f.trustworthy {
+                *sw += w;
+                *swy += w * fit[l];
+            }
+            f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+            self.field_changed(d, true, k);
+        }
+    }
+
+    /// Refreshes what is derived from field `k` after its update: trust flag, screening
+    /// copies, neighbour lists, linear form.
+    #[inline(always)]
+    fn field_changed<D: Dim>(&mut self, d: D, diag: bool, k: usize) {
+        let n = d.n();
+        let f = &self.fields[k];
+        self.trusted[k] = f.trustworthy;
+        if diag {
+            // Of length `n` fixed at compile time for 1-4 inputs: moves, no memcpy call.
+            self.diags[k * n..(k + 1) * n].copy_from_slice(&f.metric.d()[..n]);
+            self.nb.on_metric(n, k, &self.centers, &self.diags);
+            if n >= BLOCKED_FROM {
+                self.refresh_block_d(k);
+            } else {
+                self.small.set_d(n, k, &f.metric.d()[..n]);
+            }
+        } else if n >= BLOCKED_FROM {
+            self.refresh_block_m(k);
+        }
+        if n >= BLOCKED_FROM {
+            self.refresh_lin(k);
+        }
     }
 }
 
@@ -939,6 +1038,99 @@ mod tests {
                 assert!(fixed.derived_consistent());
             }
         }
+    }
+
+    /// The batched update (`lane_update.rs`, 4 fields per AVX lane set) learns bit for bit
+    /// what the per-field code learns: 1-4 inputs, both kernels, one and two outputs, with
+    /// fields created and pruned, steps refused (α halved), projections added (batches of
+    /// mixed projection counts split) and partial batches; predictions and the serialised
+    /// models compared exactly after every sample.
+    #[test]
+    fn lane_batches_learn_the_per_field_bits() {
+        use super::super::metric::lane_update::tests::{LANES_RUN, PER_FIELD_ONLY};
+        use crate::Kernel;
+        use rand::{RngExt, SeedableRng};
+        if !lane_update::applies(&LwprParams::new(2, 1), 2) {
+            eprintln!("no AVX: the batched update does not run on this CPU");
+            return;
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        // Shortest round-trip decimals: equal strings, equal bits.
+        let json = |o: &OutputModel| serde_json::to_string(o).unwrap();
+        let mut coverage = Vec::new();
+        for n in 1..=4 {
+            let (mut created, mut pruned, mut refused, mut max_proj) = (0, 0, 0, 0);
+            // Wiggly data: fields created, pruned, projections added; a smooth function and
+            // wide fields: large widening steps are refused.
+            for (kernel, init_d, alpha, smooth) in [
+                (Kernel::Gaussian, 30.0, 2000.0, false),
+                (Kernel::BiSquare, 30.0, 2000.0, false),
+                (Kernel::Gaussian, 5.0, 1e6, true),
+            ] {
+                let p = LwprParams::new(n, 1)
+                    .init_d(init_d)
+                    .init_alpha(alpha)
+                    .w_gen(0.3)
+                    .w_prune(0.6)
+                    .kernel(kernel);
+                assert!(lane_update::applies(&p, n));
+                let init = p.initial_metric().unwrap();
+                let (mut lanes, mut fields) = (OutputModel::new(n), OutputModel::new(n));
+                let (mut s1, mut s2) = (scratch(&p), scratch(&p));
+                LANES_RUN.set(0);
+                for step in 0..3000 {
+                    let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let y = if smooth {
+                        0.5 * x.iter().sum::<f64>() + 0.01 * rng.random_range(-1.0..1.0)
+                    } else {
+                        (5.0 * x[0]).sin() * x.iter().sum::<f64>().cos()
+                            + 0.1 * rng.random_range(-1.0..1.0)
+                    };
+                    s1.xn.copy_from_slice(&x);
+                    s2.xn.copy_from_slice(&x);
+                    let before = fields.fields.len();
+                    PER_FIELD_ONLY.set(false);
+                    let a = lanes.update(y, &p, &init, &mut s1, &mut { NO_HINT }).0;
+                    PER_FIELD_ONLY.set(true);
+                    let b = fields.update(y, &p, &init, &mut s2, &mut { NO_HINT }).0;
+                    PER_FIELD_ONLY.set(false);
+                    assert_eq!(a.to_bits(), b.to_bits(), "n {n} {kernel:?} step {step}");
+                    created += usize::from(fields.fields.len() > before);
+                    pruned += usize::from(fields.fields.len() < before);
+                    // A refused step halves α (fixed otherwise without IDBD).
+                    refused +=
+                        fields.fields.iter().flat_map(|f| &f.alpha).filter(|&&a| a < alpha).count();
+                    max_proj =
+                        fields.fields.iter().map(|f| f.n_proj()).max().unwrap().max(max_proj);
+                    if step % 50 == 0 {
+                        assert_eq!(json(&lanes), json(&fields), "n {n} {kernel:?} step {step}");
+                    }
+                }
+                assert_eq!(json(&lanes), json(&fields), "n {n} {kernel:?}");
+                assert!(lanes.derived_consistent());
+                assert!(LANES_RUN.get() > 1000, "n {n} {kernel:?}: {} in lanes", LANES_RUN.get());
+            }
+            eprintln!(
+                "n {n}: created {created}, pruned {pruned}, refused {refused}, projections {max_proj}"
+            );
+            coverage.push(created > 5 && pruned > 0 && refused > 0 && (n < 3 || max_proj > 2));
+        }
+        assert!(coverage.iter().all(|&c| c), "{coverage:?}");
+        // Two outputs through the public API.
+        let p = LwprParams::new(2, 2).init_d(50.0).init_alpha(250.0).w_gen(0.2).w_prune(0.7);
+        let (mut lanes, mut fields) = (p.clone().build().unwrap(), p.build().unwrap());
+        let (mut ya, mut yb) = ([0.0; 2], [0.0; 2]);
+        for _ in 0..3000 {
+            let x: [f64; 2] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let y = [(4.0 * x[0]).sin() + x[1], (x[0] * x[1] * 8.0).exp().min(3.0)];
+            PER_FIELD_ONLY.set(false);
+            lanes.update(&x, &y, &mut ya).unwrap();
+            PER_FIELD_ONLY.set(true);
+            fields.update(&x, &y, &mut yb).unwrap();
+            PER_FIELD_ONLY.set(false);
+            assert_eq!(ya.map(f64::to_bits), yb.map(f64::to_bits));
+        }
+        assert_eq!(serde_json::to_string(&lanes).unwrap(), serde_json::to_string(&fields).unwrap());
     }
 
     #[test]
