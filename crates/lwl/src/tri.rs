@@ -413,6 +413,43 @@ pub(crate) fn gram_upper_tri(m: &[f64], n: usize, d: &mut [f64]) {
     }
 }
 
+/// The columns `c..c + 4` of rows `r..r + 4` of the row-major, `n`-wide matrix at `p`, one
+/// register per column (lane `i` from row `r + i`): four row loads transposed in registers.
+///
+/// # Safety
+/// The CPU must support AVX, and `p[r' * n + c']` must be readable for every `r'` in
+/// `r..r + 4` and `c'` in `c..c + 4` (unaligned access is allowed).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+#[allow(unsafe_code)]
+pub(crate) unsafe fn load_tile_transposed(
+    p: *const f64,
+    n: usize,
+    r: usize,
+    c: usize,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller guarantees the four 4-entry row pieces are readable.
+    let (a0, a1, a2, a3) = unsafe {
+        (
+            _mm256_loadu_pd(p.add(r * n + c)),
+            _mm256_loadu_pd(p.add((r + 1) * n + c)),
+            _mm256_loadu_pd(p.add((r + 2) * n + c)),
+            _mm256_loadu_pd(p.add((r + 3) * n + c)),
+        )
+    };
+    // [a0₀ a1₀ a0₂ a1₂], [a0₁ a1₁ a0₃ a1₃], the same of rows 2 and 3; then the halves.
+    let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+    let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+    [
+        _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+        _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+        _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+    ]
+}
+
 /// Copies the 4 × 4 tile of the row-major, `n`-wide `d` at rows `r..r + 4`, columns
 /// `c..c + 4` transposed to rows `c..c + 4`, columns `r..r + 4`.
 ///
@@ -426,28 +463,10 @@ unsafe fn transpose_tile_avx(d: &mut [f64], n: usize, r: usize, c: usize) {
     use std::arch::x86_64::*;
     assert!(r.max(c) + 4 <= n && n * n <= d.len());
     let p = d.as_mut_ptr();
-    // SAFETY (all loads and stores): rows and columns `r..r + 4` and `c..c + 4` are below `n`
-    // (asserted), so every 4-entry row piece lies within `d[..n·n]`; unaligned access is
-    // allowed.
-    let (a0, a1, a2, a3) = unsafe {
-        (
-            _mm256_loadu_pd(p.add(r * n + c)),
-            _mm256_loadu_pd(p.add((r + 1) * n + c)),
-            _mm256_loadu_pd(p.add((r + 2) * n + c)),
-            _mm256_loadu_pd(p.add((r + 3) * n + c)),
-        )
-    };
-    // [a0₀ a1₀ a0₂ a1₂], [a0₁ a1₁ a0₃ a1₃], the same of rows 2 and 3; then the halves.
-    let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
-    let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
-    let cols = [
-        _mm256_permute2f128_pd::<0x20>(lo01, lo23),
-        _mm256_permute2f128_pd::<0x20>(hi01, hi23),
-        _mm256_permute2f128_pd::<0x31>(lo01, lo23),
-        _mm256_permute2f128_pd::<0x31>(hi01, hi23),
-    ];
+    // SAFETY: rows and columns `r..r + 4` and `c..c + 4` are below `n` (asserted).
+    let cols = unsafe { load_tile_transposed(p, n, r, c) };
     for (t, v) in cols.into_iter().enumerate() {
-        // SAFETY: as for the loads.
+        // SAFETY: rows `c..c + 4`, columns `r..r + 4` are below `n`, within `d[..n·n]`.
         unsafe { _mm256_storeu_pd(p.add((c + t) * n + r), v) };
     }
 }

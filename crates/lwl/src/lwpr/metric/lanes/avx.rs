@@ -226,22 +226,7 @@ pub(super) unsafe fn row_block(m: &[f64], dx: &[f64], n: usize, k: usize) -> (__
             // SAFETY: rows `k..k + 4` and columns `jj..jj + 4` lie below `n` (asserted here and
             // by the callers' `jj + 4 ≤ n`), so every 4-entry load is within `m[..n·n]` and
             // every `dx[jj + t]` within `dx[..n]`.
-            let (a0, a1, a2, a3) = unsafe {
-                (
-                    _mm256_loadu_pd(p.add(k * n + jj)),
-                    _mm256_loadu_pd(p.add((k + 1) * n + jj)),
-                    _mm256_loadu_pd(p.add((k + 2) * n + jj)),
-                    _mm256_loadu_pd(p.add((k + 3) * n + jj)),
-                )
-            };
-            let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
-            let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
-            let cols = [
-                _mm256_permute2f128_pd::<0x20>(lo01, lo23),
-                _mm256_permute2f128_pd::<0x20>(hi01, hi23),
-                _mm256_permute2f128_pd::<0x31>(lo01, lo23),
-                _mm256_permute2f128_pd::<0x31>(hi01, hi23),
-            ];
+            let cols = unsafe { crate::tri::load_tile_transposed(p, n, k, jj) };
             for t in 0..LANES {
                 // SAFETY: see above.
                 let x = unsafe { _mm256_broadcast_sd(&*x_p.add(jj + t)) };
