@@ -439,6 +439,17 @@ pub(crate) unsafe fn load_tile_transposed(
             _mm256_loadu_pd(p.add((r + 3) * n + c)),
         )
     };
+    transpose4([a0, a1, a2, a3])
+}
+
+/// The 4 × 4 transpose of four registers: entry `j` of register `i` of the result is entry
+/// `i` of register `j` of `rows` (its own inverse).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+pub(crate) fn transpose4(rows: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let [a0, a1, a2, a3] = rows;
     // [a0₀ a1₀ a0₂ a1₂], [a0₁ a1₁ a0₃ a1₃], the same of rows 2 and 3; then the halves.
     let (lo01, hi01) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
     let (lo23, hi23) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));

@@ -3,10 +3,16 @@
 
 use crate::metric::Metric;
 use serde::{Deserialize, Serialize};
+use std::mem::offset_of;
 
 /// One projection direction of a field's local PLS model, with the memory terms of the
 /// regression (Table 2) and of the leave-one-out statistics (Table 3).
+///
+/// `#[repr(C)]`: the scalars lie in declaration order, so that the lane update moves the
+/// runs [`Projection::RUN_SS`], [`Projection::RUN_W_SUM`] and [`Projection::RUN_H`] as
+/// whole vectors (the serialised form is the declaration order either way).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
 pub struct Projection {
     /// `u_r` (unnormalised: `u ← λu + w z res`); the projection uses `u/‖u‖`.
     pub(crate) u: Vec<f64>,
@@ -40,6 +46,60 @@ pub struct Projection {
     pub(crate) t: Vec<f64>,
     /// `C_r` (length `n`).
     pub(crate) c: Vec<f64>,
+}
+
+/// Whether the `f64` members at byte offsets `offsets` follow one another in memory.
+const fn consecutive(offsets: &[usize]) -> bool {
+    let mut i = 1;
+    while i < offsets.len() {
+        if offsets[i] != offsets[i - 1] + size_of::<f64>() {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+impl Projection {
+    /// Byte offset of the run `ss, sr, beta, sse`.
+    pub(crate) const RUN_SS: usize = offset_of!(Projection, ss);
+    /// Byte offset of the run `w_sum, n_data, stat_w, e`.
+    pub(crate) const RUN_W_SUM: usize = offset_of!(Projection, w_sum);
+    /// Byte offset of the run `h, r`.
+    pub(crate) const RUN_H: usize = offset_of!(Projection, h);
+}
+
+const _: () = {
+    type P = Projection;
+    assert!(consecutive(&[
+        offset_of!(P, ss),
+        offset_of!(P, sr),
+        offset_of!(P, beta),
+        offset_of!(P, sse),
+        offset_of!(P, w_sum),
+        offset_of!(P, n_data),
+        offset_of!(P, stat_w),
+        offset_of!(P, e),
+        offset_of!(P, h),
+        offset_of!(P, r),
+    ]));
+    assert!(consecutive(&[
+        offset_of!(Field, lambda),
+        offset_of!(Field, w_sum),
+        offset_of!(Field, n_data)
+    ]));
+    assert!(consecutive(&[
+        offset_of!(Field, beta0),
+        offset_of!(Field, sum_e2),
+        offset_of!(Field, sum_e_cv2)
+    ]));
+};
+
+impl Field {
+    /// Byte offset of the run `lambda, w_sum, n_data`.
+    pub(crate) const RUN_LAMBDA: usize = offset_of!(Field, lambda);
+    /// Byte offset of the run `beta0, sum_e2, sum_e_cv2`.
+    pub(crate) const RUN_BETA0: usize = offset_of!(Field, beta0);
 }
 
 impl Projection {
@@ -77,7 +137,11 @@ impl Projection {
 }
 
 /// A receptive field of one output dimension (normalised units throughout).
+///
+/// `#[repr(C)]` for the runs [`Field::RUN_LAMBDA`] and [`Field::RUN_BETA0`] (see
+/// [`Projection`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
 pub struct Field {
     /// Centre `c`.
     pub(crate) c: Vec<f64>,

@@ -16,11 +16,17 @@
 //!
 //! The lane state is arrays of `[f64; BATCH]` (one per scalar, one per vector entry), and
 //! each phase is one loop over the lanes compiled for AVX, which the compiler turns into
-//! 4-wide vector operations.
+//! 4-wide vector operations. The state moves between the fields and the lanes as whole
+//! vectors (`tiles.rs`).
 
 #![allow(unsafe_code)]
 
-use super::super::field::{Field, Projection};
+#[cfg(target_arch = "x86_64")]
+mod tiles;
+
+use super::super::field::Field;
+#[cfg(test)]
+use super::super::field::Projection;
 use super::super::params::LwprParams;
 use super::{MAX_LEVERAGE, StepRule, Steps, loo_start, max_abs};
 
@@ -151,7 +157,7 @@ impl ProjLanes {
         r: Z,
     };
 
-    #[inline(always)]
+    #[cfg(test)]
     fn load<const N: usize>(&mut self, l: usize, pj: &Projection) {
         // `u_norm`, `p` and `β` are not read: the update recomputes them before any use.
         let (u, sz) = (&pj.u[..N], &pj.sz[..N]);
@@ -169,7 +175,7 @@ impl ProjLanes {
         self.r[l] = pj.r;
     }
 
-    #[inline(always)]
+    #[cfg(test)]
     fn store<const N: usize>(&self, l: usize, pj: &mut Projection) {
         let (u, sz, p) = (&mut pj.u[..N], &mut pj.sz[..N], &mut pj.p[..N]);
         for i in 0..N {
@@ -191,7 +197,7 @@ impl ProjLanes {
 
 /// A field's state, lane by lane (the first `n` entries of each vector and the first `r`
 /// projections used): kept between updates by the caller ([`LaneScratch`]), so that it is
-/// not zeroed for every batch; padding lanes hold whatever an earlier batch left.
+/// not zeroed for every batch; padding lanes hold lane 0's field.
 pub(crate) struct FieldLanes {
     c: [L; MAX_N],
     x0: [L; MAX_N],
@@ -226,7 +232,8 @@ impl FieldLanes {
         proj: [ProjLanes::ZERO; MAX_N],
     };
 
-    #[inline(always)]
+    /// Lane `l` from `f`, value by value (the oracle of `tiles.rs`).
+    #[cfg(test)]
     fn load<const N: usize, const R: usize>(&mut self, l: usize, f: &Field) {
         // `D` is not read: only a lane that steps writes `M`, `D` and `α` back.
         let (c, x0, m, alpha) = (&f.c[..N], &f.x0[..N], &f.metric.m()[..N], &f.alpha[..N]);
@@ -245,7 +252,8 @@ impl FieldLanes {
         }
     }
 
-    #[inline(always)]
+    /// Lane `l` to `f`, value by value (the oracle of `tiles.rs`).
+    #[cfg(test)]
     fn store<const N: usize, const R: usize>(&self, l: usize, f: &mut Field) {
         let x0 = &mut f.x0[..N];
         for i in 0..N {
@@ -334,24 +342,24 @@ unsafe fn update_avx<const N: usize, const R: usize>(
     y: f64,
     p: &LwprParams,
 ) -> L {
-    update_lanes::<N, R>(st, fields, b, x, y, p)
+    let mut at = tiles::Addr::<N, R>::of(fields, b);
+    at.gather(st);
+    let fit = update_lanes::<N, R>(st, b, x, y, p);
+    at.scatter(st, b.len);
+    fit
 }
 
 /// The body of [`update_batch`] for `N` inputs and `R` projections, in `st`. Lanes from
-/// `b.len` on are padding (computed on stale values, discarded).
+/// `b.len` on are padding (computed on lane 0's field, discarded).
 #[inline(always)]
 fn update_lanes<const N: usize, const R: usize>(
     st: &mut FieldLanes,
-    fields: &mut [Field],
     b: &Batch,
     x: &[f64],
     y: f64,
     p: &LwprParams,
 ) -> L {
     let x: &[f64; N] = x[..N].try_into().expect("N inputs");
-    for l in 0..b.len {
-        st.load::<N, R>(l, &fields[b.k[l]]);
-    }
     let w = b.w;
     let n_f = N as f64;
 
@@ -510,10 +518,6 @@ fn update_lanes<const N: usize, const R: usize>(
     let (tau, fin) = (p.tau_lambda, p.final_lambda);
     for l in 0..BATCH {
         st.lambda[l] = tau * st.lambda[l] + (1.0 - tau) * fin;
-    }
-
-    for l in 0..b.len {
-        st.store::<N, R>(l, &mut fields[b.k[l]]);
     }
     fit
 }

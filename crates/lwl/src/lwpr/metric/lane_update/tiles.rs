@@ -1,0 +1,468 @@
+//! Moving the state of a batch's fields into [`FieldLanes`] and back as whole vectors.
+//!
+//! A run of `G ≤ 4` consecutive `f64` of four fields (one vector entry range, or the
+//! scalars that `#[repr(C)]` keeps consecutive in [`Field`] and [`Projection`]) is four
+//! vector loads, transposed 4 × 4 in registers ([`crate::tri::transpose4`]) to one
+//! register per member holding its four lanes; the stores transpose back. The addresses
+//! are found, and the vector lengths checked, once per batch ([`Addr::of`]).
+//!
+//! Padding lanes (from `b.len` on) read lane 0's field. Their results are stored to it
+//! too, before lane 0's own, which overwrite them: the stores need no lane tests.
+
+use std::arch::x86_64::*;
+use std::marker::PhantomData;
+use std::ptr;
+
+use super::super::super::field::{Field, Projection};
+use super::{BATCH, Batch, FieldLanes, L};
+use crate::tri::transpose4;
+
+/// One address per lane.
+type Ptrs<T = f64> = [*mut T; BATCH];
+
+/// The addresses of the state of a batch's fields (`N` inputs, `R` projections), lane by
+/// lane, padding lanes with lane 0's.
+///
+/// Invariant: every pointer is valid for reads and writes of its run for `'a` (`N` values
+/// for the vectors; the fields and projections whole), and the batch's fields are distinct;
+/// nothing else reaches them meanwhile (`Addr` holds the fields' borrow).
+pub(super) struct Addr<'a, const N: usize, const R: usize> {
+    f: Ptrs<Field>,
+    c: Ptrs,
+    x0: Ptrs,
+    m: Ptrs,
+    d: Ptrs,
+    alpha: Ptrs,
+    pj: [Ptrs<Projection>; R],
+    u: [Ptrs; R],
+    sz: [Ptrs; R],
+    p: [Ptrs; R],
+    _fields: PhantomData<&'a mut [Field]>,
+}
+
+/// The first `N` entries of `v` (checked).
+#[inline(always)]
+fn slot<const N: usize>(v: &mut [f64]) -> *mut f64 {
+    v[..N].as_mut_ptr()
+}
+
+/// The run at byte offset `off` of each lane's `T`.
+#[inline(always)]
+fn run_at<T>(base: &Ptrs<T>, off: usize) -> Ptrs {
+    // `wrapping_byte_add` for a safe function: `off` is a member's offset, in bounds.
+    base.map(|b| b.wrapping_byte_add(off).cast::<f64>())
+}
+
+impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
+    /// The addresses of the fields `b.k[..b.len]` of `fields` (distinct, as a batch's are).
+    ///
+    /// # Panics
+    /// If `b` is empty or lists a field out of range, or a field has fewer than `R`
+    /// projections, a vector fewer than `N` entries or a full metric.
+    #[inline(always)]
+    pub(super) fn of(fields: &'a mut [Field], b: &Batch) -> Self {
+        assert!((1..=BATCH).contains(&b.len), "batch of 1 to {BATCH} fields");
+        let count = fields.len();
+        let base = fields.as_mut_ptr();
+        let null = ptr::null_mut::<f64>();
+        let mut a = Addr {
+            f: [null.cast(); BATCH],
+            c: [null; BATCH],
+            x0: [null; BATCH],
+            m: [null; BATCH],
+            d: [null; BATCH],
+            alpha: [null; BATCH],
+            pj: [[null.cast(); BATCH]; R],
+            u: [[null; BATCH]; R],
+            sz: [[null; BATCH]; R],
+            p: [[null; BATCH]; R],
+            _fields: PhantomData,
+        };
+        for l in 0..b.len {
+            let k = b.k[l];
+            assert!(k < count, "field {k} of {count}");
+            // SAFETY: `k < fields.len()`, and this reference is the only one to field `k`
+            // while it lives (the batch's indices are distinct; `fields` is borrowed).
+            let f = unsafe { &mut *base.add(k) };
+            a.c[l] = slot::<N>(&mut f.c);
+            a.x0[l] = slot::<N>(&mut f.x0);
+            a.alpha[l] = slot::<N>(&mut f.alpha);
+            let (m, d) = f.metric.diagonal_mut();
+            (a.m[l], a.d[l]) = (slot::<N>(m), slot::<N>(d));
+            for (r, pj) in f.proj[..R].iter_mut().enumerate() {
+                a.u[r][l] = slot::<N>(&mut pj.u);
+                a.sz[r][l] = slot::<N>(&mut pj.sz);
+                a.p[r][l] = slot::<N>(&mut pj.p);
+                a.pj[r][l] = ptr::from_mut(pj);
+            }
+            // Last: no reborrow of the field follows.
+            a.f[l] = ptr::from_mut(f);
+        }
+        for l in b.len..BATCH {
+            (a.f[l], a.c[l], a.x0[l], a.m[l], a.d[l]) = (a.f[0], a.c[0], a.x0[0], a.m[0], a.d[0]);
+            a.alpha[l] = a.alpha[0];
+            for r in 0..R {
+                (a.pj[r][l], a.u[r][l], a.sz[r][l], a.p[r][l]) =
+                    (a.pj[r][0], a.u[r][0], a.sz[r][0], a.p[r][0]);
+            }
+        }
+        a
+    }
+
+    /// Loads the fields' state into `st` (all but `D`, `u_norm` and `p`, which the update
+    /// does not read: `β` comes along with its run).
+    #[target_feature(enable = "avx")]
+    pub(super) fn gather(&self, st: &mut FieldLanes) {
+        // SAFETY (every block): the addresses are readable for their runs (invariant).
+        let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_LAMBDA)) };
+        put3([&mut st.lambda, &mut st.w_sum, &mut st.n_data], v);
+        let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_BETA0)) };
+        put3([&mut st.beta0, &mut st.sum_e2, &mut st.sum_e_cv2], v);
+        put_n::<N>(&mut st.c, unsafe { load::<N>(self.c) });
+        put_n::<N>(&mut st.x0, unsafe { load::<N>(self.x0) });
+        put_n::<N>(&mut st.m, unsafe { load::<N>(self.m) });
+        put_n::<N>(&mut st.alpha, unsafe { load::<N>(self.alpha) });
+        for r in 0..R {
+            let pl = &mut st.proj[r];
+            put_n::<N>(&mut pl.u, unsafe { load::<N>(self.u[r]) });
+            put_n::<N>(&mut pl.sz, unsafe { load::<N>(self.sz[r]) });
+            let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_SS)) };
+            let [ss, sr, beta, sse] = v;
+            put(&mut pl.ss, ss);
+            put(&mut pl.sr, sr);
+            put(&mut pl.beta, beta);
+            put(&mut pl.sse, sse);
+            let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_W_SUM)) };
+            let [w_sum, n_data, stat_w, e] = v;
+            put(&mut pl.w_sum, w_sum);
+            put(&mut pl.n_data, n_data);
+            put(&mut pl.stat_w, stat_w);
+            put(&mut pl.e, e);
+            let v = unsafe { load::<2>(run_at(&self.pj[r], Projection::RUN_H)) };
+            put(&mut pl.h, v[0]);
+            put(&mut pl.r, v[1]);
+        }
+    }
+
+    /// Stores the state of the first `len` lanes of `st` to their fields (`M`, `D` and `α`
+    /// only where the lane took a metric step).
+    #[target_feature(enable = "avx")]
+    pub(super) fn scatter(&mut self, st: &FieldLanes, len: usize) {
+        let all = [true; BATCH];
+        let stepped: [bool; BATCH] = std::array::from_fn(|l| l < len && st.go[l]);
+        let z = _mm256_setzero_pd();
+        // SAFETY (every block): the addresses are writable for their runs (invariant), and
+        // padding lanes' stores precede lane 0's (`store`).
+        unsafe {
+            store::<N>(self.x0, get_n(&st.x0), all);
+            store::<N>(self.m, get_n(&st.m), stepped);
+            store::<N>(self.d, get_n(&st.d), stepped);
+            store::<N>(self.alpha, get_n(&st.alpha), stepped);
+            let v = [get(&st.lambda), get(&st.w_sum), get(&st.n_data), z];
+            store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, all);
+            let v = [get(&st.beta0), get(&st.sum_e2), get(&st.sum_e_cv2), z];
+            store::<3>(run_at(&self.f, Field::RUN_BETA0), v, all);
+        }
+        for l in 0..len {
+            // SAFETY: lane `l`'s field is writable (invariant).
+            unsafe { (*self.f[l]).trustworthy = st.n_data[l] > 2.0 * N as f64 };
+        }
+        for r in 0..R {
+            let pl = &st.proj[r];
+            let pj = &self.pj[r];
+            // SAFETY: as above.
+            unsafe {
+                store::<N>(self.u[r], get_n(&pl.u), all);
+                store::<N>(self.sz[r], get_n(&pl.sz), all);
+                store::<N>(self.p[r], get_n(&pl.p), all);
+                let u_norm = std::mem::offset_of!(Projection, u_norm);
+                store::<1>(run_at(pj, u_norm), [get(&pl.u_norm), z, z, z], all);
+                let v = [get(&pl.ss), get(&pl.sr), get(&pl.beta), get(&pl.sse)];
+                store::<4>(run_at(pj, Projection::RUN_SS), v, all);
+                let v = [get(&pl.w_sum), get(&pl.n_data), get(&pl.stat_w), get(&pl.e)];
+                store::<4>(run_at(pj, Projection::RUN_W_SUM), v, all);
+                store::<2>(run_at(pj, Projection::RUN_H), [get(&pl.h), get(&pl.r), z, z], all);
+            }
+        }
+    }
+}
+
+/// The four lanes of `v` to `dst`.
+#[target_feature(enable = "avx")]
+#[inline]
+fn put(dst: &mut L, v: __m256d) {
+    // SAFETY: `dst` holds 4 values.
+    unsafe { _mm256_storeu_pd(dst.as_mut_ptr(), v) }
+}
+
+/// The four lanes of `src` as a register.
+#[target_feature(enable = "avx")]
+#[inline]
+fn get(src: &L) -> __m256d {
+    // SAFETY: `src` holds 4 values.
+    unsafe { _mm256_loadu_pd(src.as_ptr()) }
+}
+
+/// Three registers to three lane arrays.
+#[target_feature(enable = "avx")]
+#[inline]
+fn put3(dst: [&mut L; 3], v: [__m256d; 4]) {
+    let [a, b, c] = dst;
+    put(a, v[0]);
+    put(b, v[1]);
+    put(c, v[2]);
+}
+
+/// The first `N` registers of `v` to the first `N` lane arrays of `dst`.
+#[target_feature(enable = "avx")]
+#[inline]
+fn put_n<const N: usize>(dst: &mut [L; 4], v: [__m256d; 4]) {
+    for (d, v) in dst[..N].iter_mut().zip(v) {
+        put(d, v);
+    }
+}
+
+/// The four lane arrays of `src` as registers (the unused ones are dead loads).
+#[target_feature(enable = "avx")]
+#[inline]
+fn get_n(src: &[L; 4]) -> [__m256d; 4] {
+    [get(&src[0]), get(&src[1]), get(&src[2]), get(&src[3])]
+}
+
+/// The run of `G` values at each lane's address, member `g` in register `g` (lane `l`
+/// from address `l`); registers from `G` on are meaningless.
+///
+/// # Safety
+/// Each address is readable for `G` values.
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn load<const G: usize>(src: Ptrs) -> [__m256d; 4] {
+    // SAFETY: `G` values are readable at each address (the caller's guarantee).
+    unsafe {
+        match G {
+            1 => [_mm256_setr_pd(*src[0], *src[1], *src[2], *src[3]); 4],
+            2 => {
+                let half = |l: usize| _mm_loadu_pd(src[l]);
+                let v02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(half(0)), half(2));
+                let v13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(half(1)), half(3));
+                let (a, b) = (_mm256_unpacklo_pd(v02, v13), _mm256_unpackhi_pd(v02, v13));
+                [a, b, a, b]
+            }
+            3 => {
+                // The fourth value is not read (a masked-out entry is not accessed).
+                let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+                let row = |l: usize| _mm256_maskload_pd(src[l], mask);
+                transpose4([row(0), row(1), row(2), row(3)])
+            }
+            _ => {
+                let row = |l: usize| _mm256_loadu_pd(src[l]);
+                transpose4([row(0), row(1), row(2), row(3)])
+            }
+        }
+    }
+}
+
+/// Stores member `g` of each lane from register `g` of `cols` (lane `l` to address `l`)
+/// for the first `G` members, where `keep[l]`: lanes 3, 2, 1, then 0, so that lane 0's
+/// values are the last written to its address (padding lanes share it).
+///
+/// # Safety
+/// Each kept lane's address is writable for `G` values.
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn store<const G: usize>(dst: Ptrs, cols: [__m256d; 4], keep: [bool; BATCH]) {
+    // SAFETY: `G` values are writable at each kept address (the caller's guarantee).
+    unsafe {
+        match G {
+            1 => {
+                let lo = _mm256_castpd256_pd128(cols[0]);
+                let hi = _mm256_extractf128_pd::<1>(cols[0]);
+                let rows = [lo, _mm_unpackhi_pd(lo, lo), hi, _mm_unpackhi_pd(hi, hi)];
+                for l in (0..BATCH).rev() {
+                    if keep[l] {
+                        _mm_store_sd(dst[l], rows[l]);
+                    }
+                }
+            }
+            2 => {
+                let (a, b) =
+                    (_mm256_unpacklo_pd(cols[0], cols[1]), _mm256_unpackhi_pd(cols[0], cols[1]));
+                let rows = [
+                    _mm256_castpd256_pd128(a),
+                    _mm256_castpd256_pd128(b),
+                    _mm256_extractf128_pd::<1>(a),
+                    _mm256_extractf128_pd::<1>(b),
+                ];
+                for l in (0..BATCH).rev() {
+                    if keep[l] {
+                        _mm_storeu_pd(dst[l], rows[l]);
+                    }
+                }
+            }
+            3 => {
+                let rows = transpose4(cols);
+                for l in (0..BATCH).rev() {
+                    if keep[l] {
+                        _mm_storeu_pd(dst[l], _mm256_castpd256_pd128(rows[l]));
+                        _mm_store_sd(dst[l].add(2), _mm256_extractf128_pd::<1>(rows[l]));
+                    }
+                }
+            }
+            _ => {
+                let rows = transpose4(cols);
+                for l in (0..BATCH).rev() {
+                    if keep[l] {
+                        _mm256_storeu_pd(dst[l], rows[l]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Batch, FieldLanes, L, MAX_N};
+    use super::*;
+    use crate::metric::Metric;
+    use rand::{Rng, RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    fn lanes(rng: &mut impl Rng) -> L {
+        std::array::from_fn(|_| rng.random_range(-1.0..1.0))
+    }
+
+    fn vecs(rng: &mut impl Rng) -> [L; MAX_N] {
+        std::array::from_fn(|_| lanes(rng))
+    }
+
+    /// Lanes of random values throughout (padding lanes included).
+    fn random_lanes(rng: &mut impl Rng) -> Box<FieldLanes> {
+        let mut st = Box::new(FieldLanes::ZERO);
+        (st.c, st.x0, st.m, st.d, st.alpha) =
+            (vecs(rng), vecs(rng), vecs(rng), vecs(rng), vecs(rng));
+        (st.lambda, st.w_sum, st.n_data) = (lanes(rng), lanes(rng), lanes(rng));
+        (st.beta0, st.sum_e2, st.sum_e_cv2) = (lanes(rng), lanes(rng), lanes(rng));
+        st.go = std::array::from_fn(|_| rng.random());
+        for pl in &mut st.proj {
+            (pl.u, pl.sz, pl.p) = (vecs(rng), vecs(rng), vecs(rng));
+            (pl.u_norm, pl.ss, pl.sr, pl.beta) = (lanes(rng), lanes(rng), lanes(rng), lanes(rng));
+            (pl.sse, pl.w_sum, pl.n_data) = (lanes(rng), lanes(rng), lanes(rng));
+            (pl.stat_w, pl.e, pl.h, pl.r) = (lanes(rng), lanes(rng), lanes(rng), lanes(rng));
+        }
+        st
+    }
+
+    /// A field with `n` inputs and `r` projections of random values throughout.
+    fn random_field(rng: &mut impl Rng, n: usize, r: usize) -> Field {
+        let mut v =
+            |k: usize| -> Vec<f64> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let mut f =
+            Field::new(&v(n), Metric::diagonal(&vec![1.0; n]).unwrap(), r, 1.0, false, 1.0, 1.0);
+        (f.alpha, f.x0) = (v(n), v(n));
+        let (m, d) = f.metric.diagonal_mut();
+        (m.copy_from_slice(&v(n)), d.copy_from_slice(&v(n)));
+        let s = v(6);
+        (f.lambda, f.w_sum, f.n_data, f.beta0, f.sum_e2, f.sum_e_cv2) =
+            (s[0], s[1], s[2], s[3], s[4], s[5]);
+        for pj in &mut f.proj {
+            (pj.u, pj.sz, pj.p, pj.t, pj.c) = (v(n), v(n), v(n), v(n), v(n));
+            let s = v(11);
+            (pj.u_norm, pj.ss, pj.sr, pj.beta, pj.sse, pj.w_sum) =
+                (s[0], s[1], s[2], s[3], s[4], s[5]);
+            (pj.n_data, pj.stat_w, pj.e, pj.h, pj.r) = (s[6], s[7], s[8], s[9], s[10]);
+        }
+        f.trustworthy = rng.random();
+        f
+    }
+
+    /// Lane `l`'s values that the update reads, as bits.
+    fn read_bits<const N: usize, const R: usize>(st: &FieldLanes, l: usize) -> Vec<u64> {
+        let mut out = Vec::new();
+        for a in [&st.c, &st.x0, &st.m, &st.alpha] {
+            out.extend(a[..N].iter().map(|v| v[l].to_bits()));
+        }
+        for v in [st.lambda, st.w_sum, st.n_data, st.beta0, st.sum_e2, st.sum_e_cv2] {
+            out.push(v[l].to_bits());
+        }
+        for pl in &st.proj[..R] {
+            for a in [&pl.u, &pl.sz] {
+                out.extend(a[..N].iter().map(|v| v[l].to_bits()));
+            }
+            for v in [pl.ss, pl.sr, pl.sse, pl.w_sum, pl.n_data, pl.stat_w, pl.e, pl.h, pl.r] {
+                out.push(v[l].to_bits());
+            }
+        }
+        out
+    }
+
+    /// Gathers and scatters `len` of six random fields with the tiles and value by value
+    /// (`FieldLanes::load`, `store`), and compares the lanes and the fields bit for bit
+    /// (the fields by their shortest round-trip decimals).
+    fn check<const N: usize, const R: usize>(rng: &mut Pcg64, len: usize) {
+        let fields: Vec<Field> = (0..6).map(|_| random_field(rng, N, R)).collect();
+        let mut order: Vec<usize> = (0..6).collect();
+        for i in 0..len {
+            order.swap(i, rng.random_range(i..6));
+        }
+        let mut b = Batch::default();
+        for &k in &order[..len] {
+            b.push(k, 0.5, 0.5, R);
+        }
+        let case = format!("n {N} r {R} len {len}");
+
+        let seed = rng.random();
+        let (mut tiled, mut scalar) = (
+            random_lanes(&mut Pcg64::seed_from_u64(seed)),
+            random_lanes(&mut Pcg64::seed_from_u64(seed)),
+        );
+        let mut copy = fields.clone();
+        let at = Addr::<N, R>::of(&mut copy, &b);
+        // SAFETY: the caller checked AVX.
+        unsafe { at.gather(&mut tiled) };
+        for l in 0..len {
+            scalar.load::<N, R>(l, &fields[b.k[l]]);
+        }
+        for l in 0..BATCH {
+            // Padding lanes hold lane 0's field.
+            let want = read_bits::<N, R>(&scalar, if l < len { l } else { 0 });
+            assert_eq!(read_bits::<N, R>(&tiled, l), want, "gather {case} lane {l}");
+        }
+
+        let seed = rng.random();
+        let st = random_lanes(&mut Pcg64::seed_from_u64(seed));
+        let (mut tiled, mut scalar) = (fields.clone(), fields.clone());
+        let mut at = Addr::<N, R>::of(&mut tiled, &b);
+        // SAFETY: as above.
+        unsafe { at.scatter(&st, len) };
+        for l in 0..len {
+            st.store::<N, R>(l, &mut scalar[b.k[l]]);
+        }
+        let json = |f: &[Field]| serde_json::to_string(f).unwrap();
+        assert_eq!(json(&tiled), json(&scalar), "scatter {case}");
+        assert_ne!(json(&tiled), json(&fields), "scatter {case} changed nothing");
+    }
+
+    #[test]
+    fn tiles_move_the_value_by_value_bits() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("no AVX: the tiles do not run on this CPU");
+            return;
+        }
+        let mut rng = Pcg64::seed_from_u64(5);
+        for _ in 0..20 {
+            for len in 1..=BATCH {
+                check::<1, 1>(&mut rng, len);
+                check::<2, 1>(&mut rng, len);
+                check::<2, 2>(&mut rng, len);
+                check::<3, 1>(&mut rng, len);
+                check::<3, 2>(&mut rng, len);
+                check::<3, 3>(&mut rng, len);
+                check::<4, 1>(&mut rng, len);
+                check::<4, 2>(&mut rng, len);
+                check::<4, 3>(&mut rng, len);
+                check::<4, 4>(&mut rng, len);
+            }
+        }
+    }
+}
