@@ -23,21 +23,26 @@ type Ptrs<T = f64> = [*mut T; BATCH];
 /// The addresses of the state of a batch's fields (`N` inputs, `R` projections), lane by
 /// lane, padding lanes with lane 0's.
 ///
-/// Invariant: every pointer is valid for reads and writes of its run for `'a` (`N` values
-/// for the vectors; the fields and projections whole), and the batch's fields are distinct;
-/// nothing else reaches them meanwhile (`Addr` holds the fields' borrow).
+/// Invariant: every pointer is valid for reads and writes for `'a` (the fields and
+/// projections whole, `N` values of `M` and `D`), the fields' `c`, `x0` and `α` and the
+/// projections' `u`, `SZ` and `p` have at least `N` entries, and the batch's fields are
+/// distinct; nothing else reaches them meanwhile (`Addr` holds the fields' borrow).
 pub(super) struct Addr<'a, const N: usize, const R: usize> {
     f: Ptrs<Field>,
-    c: Ptrs,
-    x0: Ptrs,
     m: Ptrs,
     d: Ptrs,
-    alpha: Ptrs,
     pj: [Ptrs<Projection>; R],
-    u: [Ptrs; R],
-    sz: [Ptrs; R],
-    p: [Ptrs; R],
     _fields: PhantomData<&'a mut [Field]>,
+}
+
+/// The data of vector `v` of each lane's `T`.
+///
+/// # Safety
+/// Each pointer of `base` is valid for reads and writes, and no reference to its `T` lives.
+#[inline(always)]
+unsafe fn data<T>(base: &Ptrs<T>, v: impl Fn(&mut T) -> &mut Vec<f64>) -> Ptrs {
+    // SAFETY: the caller's guarantee; the reference ends here.
+    base.map(|b| unsafe { v(&mut *b) }.as_mut_ptr())
 }
 
 /// The first `N` entries of `v` (checked).
@@ -67,15 +72,9 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         let null = ptr::null_mut::<f64>();
         let mut a = Addr {
             f: [null.cast(); BATCH],
-            c: [null; BATCH],
-            x0: [null; BATCH],
             m: [null; BATCH],
             d: [null; BATCH],
-            alpha: [null; BATCH],
             pj: [[null.cast(); BATCH]; R],
-            u: [[null; BATCH]; R],
-            sz: [[null; BATCH]; R],
-            p: [[null; BATCH]; R],
             _fields: PhantomData,
         };
         for l in 0..b.len {
@@ -84,26 +83,20 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
             // SAFETY: `k < fields.len()`, and this reference is the only one to field `k`
             // while it lives (the batch's indices are distinct; `fields` is borrowed).
             let f = unsafe { &mut *base.add(k) };
-            a.c[l] = slot::<N>(&mut f.c);
-            a.x0[l] = slot::<N>(&mut f.x0);
-            a.alpha[l] = slot::<N>(&mut f.alpha);
+            assert!(f.c.len().min(f.x0.len()).min(f.alpha.len()) >= N, "field vectors");
             let (m, d) = f.metric.diagonal_mut();
             (a.m[l], a.d[l]) = (slot::<N>(m), slot::<N>(d));
             for (r, pj) in f.proj[..R].iter_mut().enumerate() {
-                a.u[r][l] = slot::<N>(&mut pj.u);
-                a.sz[r][l] = slot::<N>(&mut pj.sz);
-                a.p[r][l] = slot::<N>(&mut pj.p);
+                assert!(pj.u.len().min(pj.sz.len()).min(pj.p.len()) >= N, "projection vectors");
                 a.pj[r][l] = ptr::from_mut(pj);
             }
             // Last: no reborrow of the field follows.
             a.f[l] = ptr::from_mut(f);
         }
         for l in b.len..BATCH {
-            (a.f[l], a.c[l], a.x0[l], a.m[l], a.d[l]) = (a.f[0], a.c[0], a.x0[0], a.m[0], a.d[0]);
-            a.alpha[l] = a.alpha[0];
+            (a.f[l], a.m[l], a.d[l]) = (a.f[0], a.m[0], a.d[0]);
             for r in 0..R {
-                (a.pj[r][l], a.u[r][l], a.sz[r][l], a.p[r][l]) =
-                    (a.pj[r][0], a.u[r][0], a.sz[r][0], a.p[r][0]);
+                a.pj[r][l] = a.pj[r][0];
             }
         }
         a
@@ -118,14 +111,14 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         put3([&mut st.lambda, &mut st.w_sum, &mut st.n_data], v);
         let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_BETA0)) };
         put3([&mut st.beta0, &mut st.sum_e2, &mut st.sum_e_cv2], v);
-        put_n::<N>(&mut st.c, unsafe { load::<N>(self.c) });
-        put_n::<N>(&mut st.x0, unsafe { load::<N>(self.x0) });
+        put_n::<N>(&mut st.c, unsafe { load::<N>(data(&self.f, |f| &mut f.c)) });
+        put_n::<N>(&mut st.x0, unsafe { load::<N>(data(&self.f, |f| &mut f.x0)) });
         put_n::<N>(&mut st.m, unsafe { load::<N>(self.m) });
-        put_n::<N>(&mut st.alpha, unsafe { load::<N>(self.alpha) });
+        put_n::<N>(&mut st.alpha, unsafe { load::<N>(data(&self.f, |f| &mut f.alpha)) });
         for r in 0..R {
             let pl = &mut st.proj[r];
-            put_n::<N>(&mut pl.u, unsafe { load::<N>(self.u[r]) });
-            put_n::<N>(&mut pl.sz, unsafe { load::<N>(self.sz[r]) });
+            put_n::<N>(&mut pl.u, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.u)) });
+            put_n::<N>(&mut pl.sz, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.sz)) });
             let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_SS)) };
             let [ss, sr, beta, sse] = v;
             put(&mut pl.ss, ss);
@@ -154,10 +147,10 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         // SAFETY (every block): the addresses are writable for their runs (invariant), and
         // padding lanes' stores precede lane 0's (`store`).
         unsafe {
-            store::<N>(self.x0, get_n(&st.x0), all);
+            store::<N>(data(&self.f, |f| &mut f.x0), get_n(&st.x0), all);
             store::<N>(self.m, get_n(&st.m), stepped);
             store::<N>(self.d, get_n(&st.d), stepped);
-            store::<N>(self.alpha, get_n(&st.alpha), stepped);
+            store::<N>(data(&self.f, |f| &mut f.alpha), get_n(&st.alpha), stepped);
             let v = [get(&st.lambda), get(&st.w_sum), get(&st.n_data), z];
             store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, all);
             let v = [get(&st.beta0), get(&st.sum_e2), get(&st.sum_e_cv2), z];
@@ -172,9 +165,9 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
             let pj = &self.pj[r];
             // SAFETY: as above.
             unsafe {
-                store::<N>(self.u[r], get_n(&pl.u), all);
-                store::<N>(self.sz[r], get_n(&pl.sz), all);
-                store::<N>(self.p[r], get_n(&pl.p), all);
+                store::<N>(data(pj, |p| &mut p.u), get_n(&pl.u), all);
+                store::<N>(data(pj, |p| &mut p.sz), get_n(&pl.sz), all);
+                store::<N>(data(pj, |p| &mut p.p), get_n(&pl.p), all);
                 let u_norm = std::mem::offset_of!(Projection, u_norm);
                 store::<1>(run_at(pj, u_norm), [get(&pl.u_norm), z, z, z], all);
                 let v = [get(&pl.ss), get(&pl.sr), get(&pl.beta), get(&pl.sse)];
