@@ -354,7 +354,8 @@ mod tests {
             Field::new(&v(n), Metric::diagonal(&vec![1.0; n]).unwrap(), r, 1.0, false, 1.0, 1.0);
         (f.alpha, f.x0) = (v(n), v(n));
         let (m, d) = f.metric.diagonal_mut();
-        (m.copy_from_slice(&v(n)), d.copy_from_slice(&v(n)));
+        m.copy_from_slice(&v(n));
+        d.copy_from_slice(&v(n));
         let s = v(6);
         (f.lambda, f.w_sum, f.n_data, f.beta0, f.sum_e2, f.sum_e_cv2) =
             (s[0], s[1], s[2], s[3], s[4], s[5]);
