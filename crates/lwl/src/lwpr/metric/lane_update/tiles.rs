@@ -7,7 +7,8 @@
 //! are found, and the vector lengths checked, once per batch ([`Addr::of`]).
 //!
 //! Padding lanes (from `b.len` on) read lane 0's field. Their results are stored to it
-//! too, before lane 0's own, which overwrite them: the stores need no lane tests.
+//! too, before lane 0's own, which overwrite them: the stores need no test of the lane
+//! count (only `M`, `D` and `α` test whether the lane took a metric step).
 
 use std::arch::x86_64::*;
 use std::marker::PhantomData;
