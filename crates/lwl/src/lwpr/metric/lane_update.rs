@@ -366,6 +366,7 @@ fn update_lanes<const N: usize, const R: usize>(
     // Regression (Table 2), as `Field::update_regression_in`.
     let mut res_at: [L; R] = [Z; R]; // res_r before projection r
     let mut s_at: [L; R] = [Z; R];
+    let mut inv_ss_at: [L; R] = [Z; R]; // 1/SS_r after the update, for the statistics below
     let mut res_last = Z;
     let mut fit = Z; // y − res after the projections used for prediction
     for l in 0..BATCH {
@@ -402,6 +403,7 @@ fn update_lanes<const N: usize, const R: usize>(
             pj.ss[l] = ss;
             pj.sr[l] = lam * pj.sr[l] + w * s * res;
             let inv_ss = 1.0 / ss;
+            inv_ss_at[r][l] = inv_ss;
             let beta = pj.sr[l] * inv_ss;
             pj.beta[l] = beta;
             let res_next = res - s * beta;
@@ -441,7 +443,7 @@ fn update_lanes<const N: usize, const R: usize>(
             let pj = &mut st.proj[r];
             let s = s_at[r][l];
             let e = if r + 1 < R { res_at[r + 1][l] } else { res_last[l] };
-            let p_inv = 1.0 / pj.ss[l];
+            let p_inv = inv_ss_at[r][l]; // `1.0 / pj.ss[l]`, computed by the regression
             let h = p_inv * s * s;
             let lev = w * h;
             let skip = pj.n_data[l] <= start || lev >= MAX_LEVERAGE;
