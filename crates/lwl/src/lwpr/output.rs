@@ -300,12 +300,20 @@ impl OutputModel {
         diag_quad(&x[..n], c, d, q_lim)
     }
 
+    /// Whether a search from `hint` can be confined to a neighbourhood at all (diagonal
+    /// metrics, a valid hint, neighbour lists certified for `q_lim`); if not, every search
+    /// is exhaustive.
+    #[inline(always)]
+    fn may_confine(&self, diag: bool, q_lim: f64, hint: usize) -> bool {
+        diag && hint < self.fields.len() && self.nb.q_limit() == Some(q_lim)
+    }
+
     /// An active field at `x` whose neighbourhood holds every active field: the hint itself
     /// if active, else the first active one of its first `ANCHOR_TRIES` neighbours; `None` when the hint cannot certify
     /// completeness (no lists, stale lists, bad hint, or neither it nor a neighbour active).
     #[inline(always)]
     fn anchor(&self, diag: bool, x: &[f64], q_lim: f64, hint: usize) -> Option<usize> {
-        if !diag || hint >= self.fields.len() || self.nb.q_limit() != Some(q_lim) {
+        if !self.may_confine(diag, q_lim, hint) {
             return None;
         }
         if self.quad_at(hint, x, q_lim) < q_lim {
@@ -810,6 +818,12 @@ fn collect_active(
     hint: usize,
     active: &mut Vec<(usize, f64)>,
 ) -> bool {
+    if diag && out.n < BLOCKED_FROM && !out.may_confine(diag, q_lim, hint) {
+        // The exhaustive scan of `scan_hinted`, compacting the active fields without a
+        // branch per block (the same fields, order and `q`).
+        out.small.collect(out.n, x, q_lim, active);
+        return false;
+    }
     out.scan_hinted(diag, x, q_lim, dx, hint, |k, q| active.push((k, q)))
 }
 

@@ -76,6 +76,34 @@ impl SmallBlocks {
         }
     }
 
+    /// Appends to `out`, `k` ascending, `(k, q)` for every field whose `q` at `x` (of
+    /// length `n`, 1-6) is below `q_lim`: what [`SmallBlocks::scan`] visits.
+    #[inline(always)]
+    pub(crate) fn collect(&self, n: usize, x: &[f64], q_lim: f64, out: &mut Vec<(usize, f64)>) {
+        match n {
+            1 => self.collect_fixed::<1>(x, q_lim, out),
+            2 => self.collect_fixed::<2>(x, q_lim, out),
+            3 => self.collect_fixed::<3>(x, q_lim, out),
+            4 => self.collect_fixed::<4>(x, q_lim, out),
+            5 => self.collect_fixed::<5>(x, q_lim, out),
+            6 => self.collect_fixed::<6>(x, q_lim, out),
+            _ => debug_assert!(false, "small blocks hold 1-6 inputs, not {n}"),
+        }
+    }
+
+    #[inline(always)]
+    fn collect_fixed<const N: usize>(&self, x: &[f64], q_lim: f64, out: &mut Vec<(usize, f64)>) {
+        let x: [f64; N] = std::array::from_fn(|i| x[i]);
+        let n_blocks = (self.c.len() / (N * SMALL_LANES)).min(self.d.len() / (N * SMALL_LANES));
+        #[cfg(target_arch = "x86_64")]
+        if Simd::detect() != Simd::Scalar {
+            // SAFETY: as in `scan_fixed`.
+            unsafe { collect_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, out) };
+            return;
+        }
+        self.scan_plain::<N>(&x, q_lim, |k, q| out.push((k, q)));
+    }
+
     #[inline(always)]
     fn scan_fixed<const N: usize>(&self, x: &[f64], q_lim: f64, visit: impl FnMut(usize, f64)) {
         let x: [f64; N] = std::array::from_fn(|i| x[i]);
@@ -121,19 +149,22 @@ impl SmallBlocks {
     }
 }
 
-/// [`SmallBlocks::scan_plain`] with one AVX register of 4 lanes per dimension.
+/// The squared distances of every block of 4 fields, one AVX register of 4 lanes per
+/// dimension (the operations of [`SmallBlocks::scan_plain`]): `emit(b, q, m)` for every
+/// block `b`, with its four `q` and the mask `m` of the lanes below `q_lim`.
 ///
 /// # Safety
 /// The CPU supports AVX; `c` and `d` hold at least `n_blocks · N · 4` values.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn scan_avx<const N: usize>(
+#[inline]
+unsafe fn blocks_avx<const N: usize>(
     c: &[f64],
     d: &[f64],
     n_blocks: usize,
     x: &[f64; N],
     q_lim: f64,
-    mut visit: impl FnMut(usize, f64),
+    mut emit: impl FnMut(usize, &[f64; SMALL_LANES], u32),
 ) {
     use std::arch::x86_64::*;
     const L: usize = SMALL_LANES;
@@ -149,19 +180,72 @@ unsafe fn scan_avx<const N: usize>(
             let t = _mm256_sub_pd(xi, cv);
             q = _mm256_add_pd(q, _mm256_mul_pd(_mm256_mul_pd(dv, t), t));
         }
-        let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(q, lim)) as u32;
-        if m == 0 {
-            continue;
-        }
+        let m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(q, lim)) as u32;
         let mut qs = [0.0f64; L];
         // SAFETY: `qs` holds 4 `f64`.
         unsafe { _mm256_storeu_pd(qs.as_mut_ptr(), q) };
+        emit(b, &qs, m);
+    }
+}
+
+/// [`SmallBlocks::scan`] on the AVX kernel.
+///
+/// # Safety
+/// As [`blocks_avx`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn scan_avx<const N: usize>(
+    c: &[f64],
+    d: &[f64],
+    n_blocks: usize,
+    x: &[f64; N],
+    q_lim: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    let emit = |b: usize, qs: &[f64; SMALL_LANES], mut m: u32| {
         while m != 0 {
             let l = m.trailing_zeros() as usize;
             m &= m - 1;
-            visit(b * L + l, qs[l]);
+            visit(b * SMALL_LANES + l, qs[l]);
         }
-    }
+    };
+    // SAFETY: the caller's contract.
+    unsafe { blocks_avx::<N>(c, d, n_blocks, x, q_lim, emit) };
+}
+
+/// [`SmallBlocks::collect`] on the AVX kernel: every lane of a block is written to the spare
+/// capacity of `out` and the write position advanced by the lane's mask bit, so the
+/// active fields are compacted in order without a branch on the (unpredictable) masks.
+///
+/// # Safety
+/// As [`blocks_avx`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn collect_avx<const N: usize>(
+    c: &[f64],
+    d: &[f64],
+    n_blocks: usize,
+    x: &[f64; N],
+    q_lim: f64,
+    out: &mut Vec<(usize, f64)>,
+) {
+    const L: usize = SMALL_LANES;
+    out.reserve(n_blocks * L);
+    let start = out.len();
+    let spare = out.spare_capacity_mut();
+    let mut j = 0;
+    let emit = |b: usize, qs: &[f64; L], m: u32| {
+        for (l, &q) in qs.iter().enumerate() {
+            // `j ≤ 4b + l < spare.len()`: at most every lane before this one was kept.
+            spare[j].write((b * L + l, q));
+            j += ((m >> l) & 1) as usize;
+        }
+    };
+    // SAFETY: the caller's contract.
+    unsafe { blocks_avx::<N>(c, d, n_blocks, x, q_lim, emit) };
+    // SAFETY: the first `j` entries of the spare capacity were written (each kept entry
+    // before any later write moved past it).
+    unsafe { out.set_len(start + j) };
 }
 
 #[cfg(test)]
@@ -214,6 +298,11 @@ mod tests {
                     let mut found = Vec::new();
                     blocks.scan(n, &x, q_lim, |k, q| found.push((k, q.to_bits())));
                     assert_eq!(found, expected, "n {n}, {nf} fields");
+                    let mut collected = vec![(usize::MAX, 0.0)]; // appended after what is there
+                    blocks.collect(n, &x, q_lim, &mut collected);
+                    let collected: Vec<(usize, u64)> =
+                        collected[1..].iter().map(|&(k, q)| (k, q.to_bits())).collect();
+                    assert_eq!(collected, expected, "collect, n {n}, {nf} fields");
                     let plain = match n {
                         1 => plain::<1>(&blocks, &x, q_lim),
                         2 => plain::<2>(&blocks, &x, q_lim),
