@@ -16,6 +16,14 @@ use crate::simd::Simd;
 /// Fields per block.
 pub(crate) const SMALL_LANES: usize = 4;
 
+/// Where a scan's active fields go.
+enum Sink<'a, F> {
+    /// `visit(k, q)` for each, `k` ascending.
+    Visit(F),
+    /// Appended to the list (on the AVX kernel without a branch per block).
+    Collect(&'a mut Vec<(usize, f64)>),
+}
+
 /// The blocked copies of the centres and diagonal metrics of one output's fields.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub(crate) struct SmallBlocks {
@@ -64,58 +72,59 @@ impl SmallBlocks {
     /// 1-6) is below `q_lim`.
     #[inline(always)]
     pub(crate) fn scan(&self, n: usize, x: &[f64], q_lim: f64, visit: impl FnMut(usize, f64)) {
-        match n {
-            1 => self.scan_fixed::<1>(x, q_lim, visit),
-            2 => self.scan_fixed::<2>(x, q_lim, visit),
-            3 => self.scan_fixed::<3>(x, q_lim, visit),
-            4 => self.scan_fixed::<4>(x, q_lim, visit),
-            5 => self.scan_fixed::<5>(x, q_lim, visit),
-            6 => self.scan_fixed::<6>(x, q_lim, visit),
-            // Callers scan here only below `BLOCKED_FROM` (7) inputs.
-            _ => debug_assert!(false, "small blocks hold 1-6 inputs, not {n}"),
-        }
+        self.run(n, x, q_lim, Sink::Visit(visit));
     }
 
     /// Appends to `out`, `k` ascending, `(k, q)` for every field whose `q` at `x` (of
     /// length `n`, 1-6) is below `q_lim`: what [`SmallBlocks::scan`] visits.
     #[inline(always)]
     pub(crate) fn collect(&self, n: usize, x: &[f64], q_lim: f64, out: &mut Vec<(usize, f64)>) {
+        self.run(n, x, q_lim, Sink::<fn(usize, f64)>::Collect(out));
+    }
+
+    #[inline(always)]
+    fn run<F: FnMut(usize, f64)>(&self, n: usize, x: &[f64], q_lim: f64, sink: Sink<'_, F>) {
         match n {
-            1 => self.collect_fixed::<1>(x, q_lim, out),
-            2 => self.collect_fixed::<2>(x, q_lim, out),
-            3 => self.collect_fixed::<3>(x, q_lim, out),
-            4 => self.collect_fixed::<4>(x, q_lim, out),
-            5 => self.collect_fixed::<5>(x, q_lim, out),
-            6 => self.collect_fixed::<6>(x, q_lim, out),
+            1 => self.run_fixed::<1, F>(x, q_lim, sink),
+            2 => self.run_fixed::<2, F>(x, q_lim, sink),
+            3 => self.run_fixed::<3, F>(x, q_lim, sink),
+            4 => self.run_fixed::<4, F>(x, q_lim, sink),
+            5 => self.run_fixed::<5, F>(x, q_lim, sink),
+            6 => self.run_fixed::<6, F>(x, q_lim, sink),
+            // Callers scan here only below `BLOCKED_FROM` (7) inputs.
             _ => debug_assert!(false, "small blocks hold 1-6 inputs, not {n}"),
         }
     }
 
     #[inline(always)]
-    fn collect_fixed<const N: usize>(&self, x: &[f64], q_lim: f64, out: &mut Vec<(usize, f64)>) {
-        let x: [f64; N] = std::array::from_fn(|i| x[i]);
-        let n_blocks = (self.c.len() / (N * SMALL_LANES)).min(self.d.len() / (N * SMALL_LANES));
-        #[cfg(target_arch = "x86_64")]
-        if Simd::detect() != Simd::Scalar {
-            // SAFETY: as in `scan_fixed`.
-            unsafe { collect_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, out) };
-            return;
-        }
-        self.scan_plain::<N>(&x, q_lim, |k, q| out.push((k, q)));
-    }
-
-    #[inline(always)]
-    fn scan_fixed<const N: usize>(&self, x: &[f64], q_lim: f64, visit: impl FnMut(usize, f64)) {
+    fn run_fixed<const N: usize, F: FnMut(usize, f64)>(
+        &self,
+        x: &[f64],
+        q_lim: f64,
+        sink: Sink<'_, F>,
+    ) {
         let x: [f64; N] = std::array::from_fn(|i| x[i]);
         let n_blocks = (self.c.len() / (N * SMALL_LANES)).min(self.d.len() / (N * SMALL_LANES));
         #[cfg(target_arch = "x86_64")]
         if Simd::detect() != Simd::Scalar {
             // SAFETY: the CPU has AVX (`Simd::detect`); `n_blocks` blocks of `N × 4` fit in
             // `c` and `d`.
-            unsafe { scan_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, visit) };
+            unsafe {
+                match sink {
+                    Sink::Visit(visit) => {
+                        scan_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, visit)
+                    }
+                    Sink::Collect(out) => {
+                        collect_avx::<N>(&self.c, &self.d, n_blocks, &x, q_lim, out)
+                    }
+                }
+            }
             return;
         }
-        self.scan_plain::<N>(&x, q_lim, visit);
+        match sink {
+            Sink::Visit(visit) => self.scan_plain::<N>(&x, q_lim, visit),
+            Sink::Collect(out) => self.scan_plain::<N>(&x, q_lim, |k, q| out.push((k, q))),
+        }
     }
 
     /// The plain-code definition of the scan.

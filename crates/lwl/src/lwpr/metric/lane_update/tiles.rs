@@ -109,9 +109,9 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
     pub(super) fn gather(&self, st: &mut FieldLanes) {
         // SAFETY (every block): the addresses are readable for their runs (invariant).
         let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_LAMBDA)) };
-        put3([&mut st.lambda, &mut st.w_sum, &mut st.n_data], v);
+        put_run([&mut st.lambda, &mut st.w_sum, &mut st.n_data], v);
         let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_BETA0)) };
-        put3([&mut st.beta0, &mut st.sum_e2, &mut st.sum_e_cv2], v);
+        put_run([&mut st.beta0, &mut st.sum_e2, &mut st.sum_e_cv2], v);
         put_n::<N>(&mut st.c, unsafe { load::<N>(data(&self.f, |f| &mut f.c)) });
         put_n::<N>(&mut st.x0, unsafe { load::<N>(data(&self.f, |f| &mut f.x0)) });
         put_n::<N>(&mut st.m, unsafe { load::<N>(self.m) });
@@ -121,20 +121,11 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
             put_n::<N>(&mut pl.u, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.u)) });
             put_n::<N>(&mut pl.sz, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.sz)) });
             let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_SS)) };
-            let [ss, sr, beta, sse] = v;
-            put(&mut pl.ss, ss);
-            put(&mut pl.sr, sr);
-            put(&mut pl.beta, beta);
-            put(&mut pl.sse, sse);
+            put_run([&mut pl.ss, &mut pl.sr, &mut pl.beta, &mut pl.sse], v);
             let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_W_SUM)) };
-            let [w_sum, n_data, stat_w, e] = v;
-            put(&mut pl.w_sum, w_sum);
-            put(&mut pl.n_data, n_data);
-            put(&mut pl.stat_w, stat_w);
-            put(&mut pl.e, e);
+            put_run([&mut pl.w_sum, &mut pl.n_data, &mut pl.stat_w, &mut pl.e], v);
             let v = unsafe { load::<2>(run_at(&self.pj[r], Projection::RUN_H)) };
-            put(&mut pl.h, v[0]);
-            put(&mut pl.r, v[1]);
+            put_run([&mut pl.h, &mut pl.r], v);
         }
     }
 
@@ -197,14 +188,13 @@ fn get(src: &L) -> __m256d {
     unsafe { _mm256_loadu_pd(src.as_ptr()) }
 }
 
-/// Three registers to three lane arrays.
+/// The first `G` registers of `v` (a run's members) to `G` lane arrays.
 #[target_feature(enable = "avx")]
 #[inline]
-fn put3(dst: [&mut L; 3], v: [__m256d; 4]) {
-    let [a, b, c] = dst;
-    put(a, v[0]);
-    put(b, v[1]);
-    put(c, v[2]);
+fn put_run<const G: usize>(dst: [&mut L; G], v: [__m256d; 4]) {
+    for (d, v) in dst.into_iter().zip(v) {
+        put(d, v);
+    }
 }
 
 /// The first `N` registers of `v` to the first `N` lane arrays of `dst`.
