@@ -222,9 +222,13 @@ unsafe fn scan_avx<const N: usize>(
     unsafe { blocks_avx::<N>(c, d, n_blocks, x, q_lim, emit) };
 }
 
-/// [`SmallBlocks::collect`] on the AVX kernel: every lane of a block is written to the spare
-/// capacity of `out` and the write position advanced by the lane's mask bit, so the
-/// active fields are compacted in order without a branch on the (unpredictable) masks.
+/// Blocks per mask word of [`collect_avx`]: 16 blocks of 4 fields fill a `u64`.
+const CHUNK_BLOCKS: usize = 64 / SMALL_LANES;
+
+/// [`SmallBlocks::collect`] on the AVX kernel, 16 blocks at a time: the kernel stores every
+/// block's four `q` into a stack buffer and packs its mask into one `u64`, then the set bits
+/// are appended in ascending order. No branch depends on a block's mask, and only the
+/// active fields are written to `out` (a write per lane cost twice the kernel).
 ///
 /// # Safety
 /// As [`blocks_avx`].
@@ -243,17 +247,28 @@ unsafe fn collect_avx<const N: usize>(
     let start = out.len();
     let spare = out.spare_capacity_mut();
     let mut j = 0;
-    let emit = |b: usize, qs: &[f64; L], m: u32| {
-        for (l, &q) in qs.iter().enumerate() {
-            // `j ≤ 4b + l < spare.len()`: at most every lane before this one was kept.
-            spare[j].write((b * L + l, q));
-            j += ((m >> l) & 1) as usize;
+    let mut qs = [0.0f64; CHUNK_BLOCKS * L];
+    let mut b0 = 0;
+    while b0 < n_blocks {
+        let nb = (n_blocks - b0).min(CHUNK_BLOCKS);
+        let mut mask = 0u64;
+        let emit = |b: usize, q: &[f64; L], m: u32| {
+            qs[b * L..(b + 1) * L].copy_from_slice(q);
+            mask |= u64::from(m) << (b * L);
+        };
+        let span = b0 * N * L..(b0 + nb) * N * L;
+        // SAFETY: the caller's contract; the chunk's `nb` blocks lie in `span`.
+        unsafe { blocks_avx::<N>(&c[span.clone()], &d[span], nb, x, q_lim, emit) };
+        while mask != 0 {
+            let l = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            // `j` counts the fields kept so far, fewer than the `4·n_blocks` reserved.
+            spare[j].write((b0 * L + l, qs[l]));
+            j += 1;
         }
-    };
-    // SAFETY: the caller's contract.
-    unsafe { blocks_avx::<N>(c, d, n_blocks, x, q_lim, emit) };
-    // SAFETY: the first `j` entries of the spare capacity were written (each kept entry
-    // before any later write moved past it).
+        b0 += nb;
+    }
+    // SAFETY: the first `j` entries of the spare capacity were written.
     unsafe { out.set_len(start + j) };
 }
 
@@ -281,7 +296,8 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         for n in 1..=6 {
-            for nf in [1usize, 3, 4, 5, 13] {
+            // 70 and 130 fields: more than one 16-block chunk of the AVX collect.
+            for nf in [1usize, 3, 4, 5, 13, 70, 130] {
                 let centers: Vec<f64> = (0..nf * n).map(|_| 2.0 * rnd() - 1.0).collect();
                 let diags: Vec<f64> = (0..nf * n).map(|_| 5.0 * rnd()).collect();
                 let mut blocks = SmallBlocks::default();
