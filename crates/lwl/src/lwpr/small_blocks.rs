@@ -228,7 +228,8 @@ const CHUNK_BLOCKS: usize = 64 / SMALL_LANES;
 /// [`SmallBlocks::collect`] on the AVX kernel, 16 blocks at a time: the kernel stores every
 /// block's four `q` into a stack buffer and packs its mask into one `u64`, then the set bits
 /// are appended in ascending order. No branch depends on a block's mask, and only the
-/// active fields are written to `out` (a write per lane cost twice the kernel).
+/// active fields are written to `out` (writing all four lanes of every block cost about
+/// twice the distances themselves).
 ///
 /// # Safety
 /// As [`blocks_avx`].
