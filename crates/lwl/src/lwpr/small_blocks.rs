@@ -197,12 +197,18 @@ unsafe fn blocks_avx<const N: usize>(
     }
 }
 
-/// [`SmallBlocks::scan`] on the AVX kernel.
+/// Blocks per mask word of [`scan_avx`]: 16 blocks of 4 fields fill a `u64`.
+const CHUNK_BLOCKS: usize = 64 / SMALL_LANES;
+
+/// [`SmallBlocks::scan`] on the AVX kernel, 16 blocks at a time: the kernel stores every
+/// block's four `q` into a stack buffer and packs its mask into one `u64`, then the set bits
+/// are visited in ascending order. No branch depends on a single block's mask.
 ///
 /// # Safety
 /// As [`blocks_avx`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
+#[inline]
 unsafe fn scan_avx<const N: usize>(
     c: &[f64],
     d: &[f64],
@@ -211,43 +217,7 @@ unsafe fn scan_avx<const N: usize>(
     q_lim: f64,
     mut visit: impl FnMut(usize, f64),
 ) {
-    let emit = |b: usize, qs: &[f64; SMALL_LANES], mut m: u32| {
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            visit(b * SMALL_LANES + l, qs[l]);
-        }
-    };
-    // SAFETY: the caller's contract.
-    unsafe { blocks_avx::<N>(c, d, n_blocks, x, q_lim, emit) };
-}
-
-/// Blocks per mask word of [`collect_avx`]: 16 blocks of 4 fields fill a `u64`.
-const CHUNK_BLOCKS: usize = 64 / SMALL_LANES;
-
-/// [`SmallBlocks::collect`] on the AVX kernel, 16 blocks at a time: the kernel stores every
-/// block's four `q` into a stack buffer and packs its mask into one `u64`, then the set bits
-/// are appended in ascending order. No branch depends on a block's mask, and only the
-/// active fields are written to `out` (writing all four lanes of every block cost about
-/// twice the distances themselves).
-///
-/// # Safety
-/// As [`blocks_avx`].
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn collect_avx<const N: usize>(
-    c: &[f64],
-    d: &[f64],
-    n_blocks: usize,
-    x: &[f64; N],
-    q_lim: f64,
-    out: &mut Vec<(usize, f64)>,
-) {
     const L: usize = SMALL_LANES;
-    out.reserve(n_blocks * L);
-    let start = out.len();
-    let spare = out.spare_capacity_mut();
-    let mut j = 0;
     let mut qs = [0.0f64; CHUNK_BLOCKS * L];
     let mut b0 = 0;
     while b0 < n_blocks {
@@ -263,12 +233,39 @@ unsafe fn collect_avx<const N: usize>(
         while mask != 0 {
             let l = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            // `j` counts the fields kept so far, fewer than the `4·n_blocks` reserved.
-            spare[j].write((b0 * L + l, qs[l]));
-            j += 1;
+            visit(b0 * L + l, qs[l]);
         }
         b0 += nb;
     }
+}
+
+/// [`SmallBlocks::collect`] on the AVX kernel: [`scan_avx`] writing each active field into
+/// the spare capacity of `out` (only the active fields are written; writing all four lanes
+/// of every block cost about twice the distances themselves).
+///
+/// # Safety
+/// As [`blocks_avx`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn collect_avx<const N: usize>(
+    c: &[f64],
+    d: &[f64],
+    n_blocks: usize,
+    x: &[f64; N],
+    q_lim: f64,
+    out: &mut Vec<(usize, f64)>,
+) {
+    out.reserve(n_blocks * SMALL_LANES);
+    let start = out.len();
+    let spare = out.spare_capacity_mut();
+    let mut j = 0;
+    let keep = |k: usize, q: f64| {
+        // `j` counts the fields kept so far, fewer than the `4·n_blocks` reserved.
+        spare[j].write((k, q));
+        j += 1;
+    };
+    // SAFETY: the caller's contract.
+    unsafe { scan_avx::<N>(c, d, n_blocks, x, q_lim, keep) };
     // SAFETY: the first `j` entries of the spare capacity were written.
     unsafe { out.set_len(start + j) };
 }
@@ -297,7 +294,7 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         for n in 1..=6 {
-            // 70 and 130 fields: more than one 16-block chunk of the AVX collect.
+            // 70 and 130 fields: more than one 16-block chunk of the AVX scan.
             for nf in [1usize, 3, 4, 5, 13, 70, 130] {
                 let centers: Vec<f64> = (0..nf * n).map(|_| 2.0 * rnd() - 1.0).collect();
                 let diags: Vec<f64> = (0..nf * n).map(|_| 5.0 * rnd()).collect();
