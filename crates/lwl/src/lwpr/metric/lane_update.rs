@@ -14,10 +14,13 @@
 //! (`lane_batches_learn_the_per_field_bits` in `output.rs`). A change to those functions
 //! must be mirrored here; that test catches a divergence.
 //!
-//! The lane state is arrays of `[f64; BATCH]` (one per scalar, one per vector entry), and
-//! each phase is one loop over the lanes compiled for AVX, which the compiler turns into
-//! 4-wide vector operations. The state moves between the fields and the lanes as whole
-//! vectors (`tiles.rs`).
+//! The lane state is arrays of `[f64; BATCH]` (one per scalar, one per vector entry), moved
+//! between the fields and the lanes as whole vectors (`tiles.rs`) and read and written by
+//! the kernel, written on AVX registers, only as whole vectors at constant offsets: the
+//! compiler then holds it in registers (and its spill slots) from the gather to the scatter.
+//! Written as loops over the lanes instead, left for the compiler to vectorise, each phase
+//! stored its results to the lane arrays and the next reloaded them (5 % more instructions
+//! and 3-6 % more time per cross2d update).
 
 #![allow(unsafe_code)]
 
@@ -28,7 +31,7 @@ use super::super::field::Field;
 #[cfg(test)]
 use super::super::field::Projection;
 use super::super::params::LwprParams;
-use super::{MAX_LEVERAGE, StepRule, Steps, loo_start, max_abs};
+use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP, Steps};
 
 /// Fields per batch (one per lane of a 256-bit register).
 pub(crate) const BATCH: usize = 4;
@@ -353,7 +356,15 @@ unsafe fn update_avx<const N: usize, const R: usize>(
 
 /// The body of [`update_batch`] for `N` inputs and `R` projections, in `st`. Lanes from
 /// `b.len` on are padding (computed on lane 0's field, discarded).
-#[inline(always)]
+///
+/// Written on whole registers, one lane per field, each operation the per-field code's
+/// (same operands, same order; both sides of a branch computed and one selected). `st` is
+/// read and written only as whole vectors at constant offsets, so that the compiler keeps
+/// the lane state in registers from the gather to the scatter instead of storing and
+/// reloading it between phases.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
 fn update_lanes<const N: usize, const R: usize>(
     st: &mut FieldLanes,
     b: &Batch,
@@ -361,168 +372,197 @@ fn update_lanes<const N: usize, const R: usize>(
     y: f64,
     p: &LwprParams,
 ) -> L {
+    use std::arch::x86_64::{
+        __m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NLE_UQ,
+        _CMP_ORD_Q, _mm256_add_pd as add, _mm256_and_pd as and, _mm256_andnot_pd as andnot,
+        _mm256_blendv_pd as blend, _mm256_cmp_pd as cmp, _mm256_div_pd as div,
+        _mm256_max_pd as max, _mm256_min_pd as min, _mm256_movemask_pd, _mm256_mul_pd as mul,
+        _mm256_or_pd as or, _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
+        _mm256_xor_pd as xor,
+    };
+    use tiles::{get, put};
+    // `blend(a, b, m)`: `b` where `m`, else `a` (`if m { b } else { a }`).
     let x: &[f64; N] = x[..N].try_into().expect("N inputs");
-    let w = b.w;
-    let n_f = N as f64;
+    let xv: [__m256d; N] = std::array::from_fn(|i| splat(x[i]));
+    let (zero, one, two, sign) = (splat(0.0), splat(1.0), splat(2.0), splat(-0.0));
+    let (yv, n_f) = (splat(y), splat(N as f64));
+    let two_n = mul(two, n_f);
+    let w = get(&b.w);
+    let lam = get(&st.lambda);
 
     // Regression (Table 2), as `Field::update_regression_in`.
-    let mut res_at: [L; R] = [Z; R]; // res_r before projection r
-    let mut s_at: [L; R] = [Z; R];
-    let mut inv_ss_at: [L; R] = [Z; R]; // 1/SS_r after the update, for the statistics below
-    let mut res_last = Z;
-    let mut fit = Z; // y − res after the projections used for prediction
-    for l in 0..BATCH {
-        let lam = st.lambda[l];
-        let w = w[l];
-        let w_new = lam * st.w_sum[l] + w;
-        let keep = lam * st.w_sum[l] / w_new;
-        let take = w / w_new;
-        let mut z = [0.0; N];
-        for i in 0..N {
-            let x0 = keep * st.x0[i][l] + take * x[i];
-            st.x0[i][l] = x0;
-            z[i] = x[i] - x0;
-        }
-        st.beta0[l] = keep * st.beta0[l] + take * y;
-        st.w_sum[l] = w_new;
-        st.n_data[l] = lam * st.n_data[l] + 1.0;
-        let mut res = y - st.beta0[l];
-        for r in 0..R {
-            let pj = &mut st.proj[r];
-            res_at[r][l] = res;
-            let wres = w * res;
-            let (mut norm2, mut zu) = (0.0, 0.0);
-            for i in 0..N {
-                let ui = lam * pj.u[i][l] + wres * z[i];
-                pj.u[i][l] = ui;
-                norm2 += ui * ui;
-                zu += z[i] * ui;
-            }
-            let u_norm = norm2.sqrt();
-            pj.u_norm[l] = u_norm;
-            let s = if u_norm > 0.0 { zu / u_norm } else { 0.0 };
-            let ss = lam * pj.ss[l] + w * s * s;
-            pj.ss[l] = ss;
-            pj.sr[l] = lam * pj.sr[l] + w * s * res;
-            let inv_ss = 1.0 / ss;
-            inv_ss_at[r][l] = inv_ss;
-            let beta = pj.sr[l] * inv_ss;
-            pj.beta[l] = beta;
-            let res_next = res - s * beta;
-            pj.sse[l] = lam * pj.sse[l] + w * res_next * res_next;
-            let ws = w * s;
-            for i in 0..N {
-                let szi = lam * pj.sz[i][l] + ws * z[i];
-                pj.sz[i][l] = szi;
-                let pi = szi * inv_ss;
-                pj.p[i][l] = pi;
-                z[i] -= s * pi;
-            }
-            pj.w_sum[l] = lam * pj.w_sum[l] + w;
-            pj.n_data[l] = lam * pj.n_data[l] + 1.0;
-            s_at[r][l] = s;
-            res = res_next;
-        }
-        res_last[l] = res;
-        // `Field::n_used`: the newest projection only once it has seen more than 2n samples.
-        let res_used =
-            if R > 1 && st.proj[R - 1].n_data[l] <= 2.0 * n_f { res_at[R - 1][l] } else { res };
-        fit[l] = y - res_used;
+    let mut res_at = [zero; R]; // res_r before projection r
+    let mut s_at = [zero; R];
+    let mut inv_ss_at = [zero; R]; // 1/SS_r after the update, for the statistics below
+    let old_w = mul(lam, get(&st.w_sum));
+    let w_new = add(old_w, w);
+    let keep = div(old_w, w_new);
+    let take = div(w, w_new);
+    let mut z = [zero; N];
+    for i in 0..N {
+        let x0 = add(mul(keep, get(&st.x0[i])), mul(take, xv[i]));
+        put(&mut st.x0[i], x0);
+        z[i] = sub(xv[i], x0);
     }
+    let beta0 = add(mul(keep, get(&st.beta0)), mul(take, yv));
+    put(&mut st.beta0, beta0);
+    put(&mut st.w_sum, w_new);
+    let n_data = add(mul(lam, get(&st.n_data)), one);
+    put(&mut st.n_data, n_data);
+    let mut res = sub(yv, beta0);
+    let mut proj_n_data = [zero; R];
+    for r in 0..R {
+        let pj = &mut st.proj[r];
+        res_at[r] = res;
+        let wres = mul(w, res);
+        let (mut norm2, mut zu) = (zero, zero);
+        for i in 0..N {
+            let ui = add(mul(lam, get(&pj.u[i])), mul(wres, z[i]));
+            put(&mut pj.u[i], ui);
+            norm2 = add(norm2, mul(ui, ui));
+            zu = add(zu, mul(z[i], ui));
+        }
+        let u_norm = sqrt(norm2);
+        put(&mut pj.u_norm, u_norm);
+        let s = and(div(zu, u_norm), cmp::<_CMP_GT_OQ>(u_norm, zero));
+        let ws = mul(w, s);
+        let ss = add(mul(lam, get(&pj.ss)), mul(ws, s));
+        put(&mut pj.ss, ss);
+        let sr = add(mul(lam, get(&pj.sr)), mul(ws, res));
+        put(&mut pj.sr, sr);
+        let inv_ss = div(one, ss);
+        inv_ss_at[r] = inv_ss;
+        let beta = mul(sr, inv_ss);
+        put(&mut pj.beta, beta);
+        let res_next = sub(res, mul(s, beta));
+        let sse = add(mul(lam, get(&pj.sse)), mul(mul(w, res_next), res_next));
+        put(&mut pj.sse, sse);
+        for i in 0..N {
+            let szi = add(mul(lam, get(&pj.sz[i])), mul(ws, z[i]));
+            put(&mut pj.sz[i], szi);
+            let pi = mul(szi, inv_ss);
+            put(&mut pj.p[i], pi);
+            z[i] = sub(z[i], mul(s, pi));
+        }
+        let w_sum = add(mul(lam, get(&pj.w_sum)), w);
+        put(&mut pj.w_sum, w_sum);
+        proj_n_data[r] = add(mul(lam, get(&pj.n_data)), one);
+        put(&mut pj.n_data, proj_n_data[r]);
+        s_at[r] = s;
+        res = res_next;
+    }
+    let res_last = res;
+    // `Field::n_used`: the newest projection only once it has seen more than 2n samples.
+    let res_used = if R > 1 {
+        blend(res, res_at[R - 1], cmp::<_CMP_LE_OQ>(proj_n_data[R - 1], two_n))
+    } else {
+        res
+    };
+    let mut fit = Z;
+    put(&mut fit, sub(yv, res_used));
 
     // Leave-one-out statistics (Table 3), as `Field::loo_statistics` with the reference
     // rules, no IDBD and no direction terms: a skipped projection keeps its statistics.
-    let mut dj_dw = Z;
-    let mut active = [false; BATCH];
-    for l in 0..BATCH {
-        let lam = st.lambda[l];
-        let w = w[l];
-        let start = loo_start(lam, N);
-        let field_w = st.w_sum[l];
-        let mut dj_acc = 0.0;
-        let mut any = false;
-        for r in 0..R {
-            let pj = &mut st.proj[r];
-            let s = s_at[r][l];
-            let e = if r + 1 < R { res_at[r + 1][l] } else { res_last[l] };
-            let p_inv = inv_ss_at[r][l]; // `1.0 / pj.ss[l]`, computed by the regression
-            let h = p_inv * s * s;
-            let lev = w * h;
-            let skip = pj.n_data[l] <= start || lev >= MAX_LEVERAGE;
-            let one_minus = 1.0 - lev;
-            let e_cv = e / one_minus;
-            let (h_old, r_old) = (pj.h[l], pj.r[l]);
-            let stat_w = lam * pj.stat_w[l] + w;
-            let e_new = lam * pj.e[l] + w * e_cv * e_cv;
-            let h_new = lam * pj.h[l] + w * e_cv * s / one_minus;
-            let r_new = lam * pj.r[l] + w * w * s * s * e_cv * e_cv / one_minus;
-            pj.next.stat_w[l] = if skip { pj.stat_w[l] } else { stat_w };
-            pj.next.e[l] = if skip { pj.e[l] } else { e_new };
-            pj.next.h[l] = if skip { h_old } else { h_new };
-            pj.next.r[l] = if skip { r_old } else { r_new };
-            if r + 1 == R {
-                let sum_e2 = lam * st.sum_e2[l] + w * e * e;
-                let sum_e_cv2 = lam * st.sum_e_cv2[l] + w * e_cv * e_cv;
-                st.next_sum_e2[l] = if skip { st.sum_e2[l] } else { sum_e2 };
-                st.next_sum_e_cv2[l] = if skip { st.sum_e_cv2[l] } else { sum_e_cv2 };
-            }
-            let ps = p_inv * s;
-            let inv_w = 1.0 / field_w;
-            let dj = inv_w
-                * (e_cv * e_cv - 2.0 * ps * e * h_old - 2.0 * ps * ps * r_old - e_new * inv_w);
-            dj_acc = if skip { dj_acc } else { dj_acc + dj };
-            any |= !skip;
+    // `loo_start`: `(LOO_START_FRACTION / (1 − λ)).max(n)` for λ < 1, else `n`.
+    let start = max(div(splat(LOO_START_FRACTION), sub(one, lam)), n_f);
+    let start = blend(n_f, start, cmp::<_CMP_LT_OQ>(lam, one));
+    let field_w = w_new;
+    let max_leverage = splat(MAX_LEVERAGE);
+    let mut dj_acc = zero;
+    let mut any = zero; // all bits set in a lane with a projection not skipped
+    let mut stat_w0 = zero;
+    for r in 0..R {
+        let pj = &mut st.proj[r];
+        let s = s_at[r];
+        let e = if r + 1 < R { res_at[r + 1] } else { res_last };
+        let p_inv = inv_ss_at[r]; // `1.0 / pj.ss`, computed by the regression
+        let ps = mul(p_inv, s);
+        let lev = mul(w, mul(ps, s));
+        let skip =
+            or(cmp::<_CMP_LE_OQ>(proj_n_data[r], start), cmp::<_CMP_GE_OQ>(lev, max_leverage));
+        let one_minus = sub(one, lev);
+        let e_cv = div(e, one_minus);
+        let (stat_w_old, e_old) = (get(&pj.stat_w), get(&pj.e));
+        let (h_old, r_old) = (get(&pj.h), get(&pj.r));
+        let w_e_cv = mul(w, e_cv);
+        let stat_w = add(mul(lam, stat_w_old), w);
+        let e_new = add(mul(lam, e_old), mul(w_e_cv, e_cv));
+        let h_new = add(mul(lam, h_old), div(mul(w_e_cv, s), one_minus));
+        let wws = mul(mul(mul(w, w), s), s);
+        let r_new = add(mul(lam, r_old), div(mul(mul(wws, e_cv), e_cv), one_minus));
+        let next_stat_w = blend(stat_w, stat_w_old, skip);
+        put(&mut pj.next.stat_w, next_stat_w);
+        put(&mut pj.next.e, blend(e_new, e_old, skip));
+        put(&mut pj.next.h, blend(h_new, h_old, skip));
+        put(&mut pj.next.r, blend(r_new, r_old, skip));
+        if r == 0 {
+            stat_w0 = next_stat_w;
         }
-        dj_dw[l] = dj_acc;
-        active[l] = any;
+        if r + 1 == R {
+            let (e2_old, e_cv2_old) = (get(&st.sum_e2), get(&st.sum_e_cv2));
+            let sum_e2 = add(mul(lam, e2_old), mul(mul(w, e), e));
+            let sum_e_cv2 = add(mul(lam, e_cv2_old), mul(w_e_cv, e_cv));
+            put(&mut st.next_sum_e2, blend(sum_e2, e2_old, skip));
+            put(&mut st.next_sum_e_cv2, blend(sum_e_cv2, e_cv2_old, skip));
+        }
+        let inv_w = div(one, field_w);
+        let two_ps = mul(two, ps);
+        let inner = sub(mul(e_cv, e_cv), mul(mul(two_ps, e), h_old));
+        let inner = sub(sub(inner, mul(mul(two_ps, ps), r_old)), mul(e_new, inv_w));
+        let dj = mul(inv_w, inner);
+        dj_acc = blend(add(dj_acc, dj), dj_acc, skip);
+        any = or(any, andnot(skip, cmp::<_CMP_EQ_OQ>(zero, zero)));
     }
 
-    // The metric step, as the diagonal branch of `Field::update_metric_in` (computed in
-    // every lane; a lane that takes no step keeps its field's `M`, `D` and `α`).
-    let base = StepRule {
-        meta: false,
-        meta_rate: p.meta_rate,
-        max_step: 0.0,
-        max_growth: f64::INFINITY,
-        symmetric: false,
-        max_log_step: Steps::Reference.max_log_rate_step(),
-    };
-    let mut dw_dq = Z;
-    for l in 0..BATCH {
-        dw_dq[l] = p.kernel.dweight_dq(b.q[l], w[l]);
-    }
-    for l in 0..BATCH {
-        let w = w[l];
-        // The negated tests of the per-field code (the same outcome for NaN).
-        #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        let go = active[l] && !(st.n_data[l] <= 2.0 * n_f) && !(st.proj[0].next.stat_w[l] <= 0.0);
-        let transient = (st.next_sum_e2[l] / (st.next_sum_e_cv2[l] + 1e-10)).powi(4).min(1.0);
-        let pen_scale = w / st.w_sum[l] * p.penalty / n_f;
-        let mut m = [0.0; N];
-        for i in 0..N {
-            m[i] = st.m[i][l];
-        }
-        let rule = StepRule { max_step: 0.1 * max_abs(&m), ..base };
-        for i in 0..N {
-            let mi = m[i];
-            let dx = x[i] - st.c[i][l];
-            let dq = 2.0 * mi * dx * dx;
-            let dw = dw_dq[l] * dq;
-            let g = transient * (dj_dw[l] * dw + pen_scale * 4.0 * mi * mi * mi);
-            let mut alpha = st.alpha[i][l];
-            let m_new = mi - rule.step(g, 0.0, rule.diagonal_limit(mi), mi, &mut alpha, None);
-            st.m[i][l] = m_new;
-            st.d[i][l] = m_new * m_new;
-            st.next_alpha[i][l] = alpha;
-        }
-        st.go[l] = go;
+    // The metric step, as the diagonal branch of `Field::update_metric_in` with the
+    // reference rules (`StepRule::step` without IDBD and with unbounded growth: a non-finite
+    // gradient takes no step; a step shrinking |M_ii| by more than its limit is refused and
+    // halves α). Computed in every lane; a lane that takes no step keeps its field's `M`,
+    // `D` and `α`.
+    let dw_dq: L = std::array::from_fn(|l| p.kernel.dweight_dq(b.q[l], b.w[l]));
+    let dw_dq = get(&dw_dq);
+    // The negated tests of the per-field code (the same outcome for NaN).
+    let go = and(
+        and(any, cmp::<_CMP_NLE_UQ>(get(&st.n_data), two_n)),
+        cmp::<_CMP_NLE_UQ>(stat_w0, zero),
+    );
+    let go = _mm256_movemask_pd(go);
+    st.go = std::array::from_fn(|l| go >> l & 1 == 1);
+    let t = div(get(&st.next_sum_e2), add(get(&st.next_sum_e_cv2), splat(1e-10)));
+    let t2 = mul(t, t); // `powi(4)` is two squarings
+    let transient = min(mul(t2, t2), one); // `f64::min`: 1 for NaN
+    let pen_scale = div(mul(div(w, field_w), splat(p.penalty)), n_f);
+    let pen4 = mul(pen_scale, splat(4.0));
+    let m: [__m256d; N] = std::array::from_fn(|i| get(&st.m[i]));
+    // `max_abs`: a fold of `f64::max` from 0 (which skips NaN, as `max(x, acc)` does).
+    let max_step = mul(splat(0.1), m.iter().fold(zero, |acc, &mi| max(andnot(sign, mi), acc)));
+    let (inf, half, rel) = (splat(f64::INFINITY), splat(0.5), splat(MAX_RELATIVE_DIAGONAL_STEP));
+    for i in 0..N {
+        let mi = m[i];
+        let dx = sub(xv[i], get(&st.c[i]));
+        let dq = mul(mul(mul(two, mi), dx), dx);
+        let dw = mul(dw_dq, dq);
+        let g = mul(transient, add(mul(dj_acc, dw), mul(mul(mul(pen4, mi), mi), mi)));
+        // `diagonal_limit`: `max_step.min(0.3·|m|)`, `f64::min` skipping a NaN `0.3·|m|`.
+        let limit = min(mul(rel, andnot(sign, mi)), max_step);
+        let alpha = get(&st.alpha[i]);
+        let step = mul(alpha, g);
+        // `m == 0`: −|step|; else `step·signum(m)` (a sign flip; NaN for a NaN `m`, which is
+        // never refused).
+        let flipped = xor(step, and(mi, sign));
+        let shrink = blend(flipped, or(step, sign), cmp::<_CMP_EQ_OQ>(mi, zero));
+        let refused = and(cmp::<_CMP_GT_OQ>(shrink, limit), cmp::<_CMP_ORD_Q>(mi, mi));
+        let finite = cmp::<_CMP_LT_OQ>(andnot(sign, g), inf);
+        let taken = andnot(refused, finite);
+        let m_new = sub(mi, and(taken, step));
+        put(&mut st.m[i], m_new);
+        put(&mut st.d[i], mul(m_new, m_new));
+        put(&mut st.next_alpha[i], blend(alpha, mul(alpha, half), and(refused, finite)));
     }
 
     // `Field::anneal_lambda`.
     let (tau, fin) = (p.tau_lambda, p.final_lambda);
-    for l in 0..BATCH {
-        st.lambda[l] = tau * st.lambda[l] + (1.0 - tau) * fin;
-    }
+    put(&mut st.lambda, add(mul(splat(tau), lam), splat((1.0 - tau) * fin)));
     fit
 }
 

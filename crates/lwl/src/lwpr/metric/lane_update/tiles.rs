@@ -150,9 +150,13 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
             let v = [get(&st.beta0), get(&st.next_sum_e2), get(&st.next_sum_e_cv2), z];
             store::<3>(run_at(&self.f, Field::RUN_BETA0), v, all);
         }
+        // A vector test, not `st.n_data[l]`: an access to `st` at a run-time offset would keep
+        // the compiler from holding the lanes in registers.
+        let two_n = _mm256_set1_pd(2.0 * N as f64);
+        let trusted = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(get(&st.n_data), two_n));
         for l in 0..len {
             // SAFETY: lane `l`'s field is writable (invariant).
-            unsafe { (*self.f[l]).trustworthy = st.n_data[l] > 2.0 * N as f64 };
+            unsafe { (*self.f[l]).trustworthy = trusted >> l & 1 == 1 };
         }
         for r in 0..R {
             let pl = &st.proj[r];
@@ -181,7 +185,7 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
 /// The four lanes of `v` to `dst`.
 #[target_feature(enable = "avx")]
 #[inline]
-fn put(dst: &mut L, v: __m256d) {
+pub(super) fn put(dst: &mut L, v: __m256d) {
     // SAFETY: `dst` holds 4 values.
     unsafe { _mm256_storeu_pd(dst.as_mut_ptr(), v) }
 }
@@ -189,7 +193,7 @@ fn put(dst: &mut L, v: __m256d) {
 /// The four lanes of `src` as a register.
 #[target_feature(enable = "avx")]
 #[inline]
-fn get(src: &L) -> __m256d {
+pub(super) fn get(src: &L) -> __m256d {
     // SAFETY: `src` holds 4 values.
     unsafe { _mm256_loadu_pd(src.as_ptr()) }
 }
