@@ -348,10 +348,33 @@ unsafe fn update_avx<const N: usize, const R: usize>(
     let mut lanes = FieldLanes::ZERO;
     let st = &mut lanes;
     let mut at = tiles::Addr::<N, R>::of(fields, b);
-    at.gather(st);
-    let fit = update_lanes::<N, R>(st, b, x, y, p);
-    at.scatter(st, b.len);
-    fit
+    update_lanes::<N, R>(&mut at, st, b, x, y, p)
+}
+
+/// Runs `$body` for `$r` = 0, 1, … below the constant `$n` (at most [`MAX_N`]), unrolled
+/// in the source: the lane state is then indexed at constant offsets from the start, which
+/// lets the compiler keep it in registers (a loop too long to be unrolled by the compiler
+/// would index it at a run-time offset and keep it in memory).
+macro_rules! unrolled {
+    ($n:expr, |$r:ident| $body:block) => {{
+        const _: () = assert!(MAX_N == 4);
+        if 0 < $n {
+            let $r = 0;
+            $body
+        }
+        if 1 < $n {
+            let $r = 1;
+            $body
+        }
+        if 2 < $n {
+            let $r = 2;
+            $body
+        }
+        if 3 < $n {
+            let $r = 3;
+            $body
+        }
+    }};
 }
 
 /// The body of [`update_batch`] for `N` inputs and `R` projections, in `st`. Lanes from
@@ -366,6 +389,7 @@ unsafe fn update_avx<const N: usize, const R: usize>(
 #[target_feature(enable = "avx")]
 #[inline]
 fn update_lanes<const N: usize, const R: usize>(
+    at: &mut tiles::Addr<'_, N, R>,
     st: &mut FieldLanes,
     b: &Batch,
     x: &[f64],
@@ -388,6 +412,7 @@ fn update_lanes<const N: usize, const R: usize>(
     let (yv, n_f) = (splat(y), splat(N as f64));
     let two_n = mul(two, n_f);
     let w = get(&b.w);
+    at.gather_field(st);
     let lam = get(&st.lambda);
 
     // Regression (Table 2), as `Field::update_regression_in`.
@@ -404,6 +429,7 @@ fn update_lanes<const N: usize, const R: usize>(
         put(&mut st.x0[i], x0);
         z[i] = sub(xv[i], x0);
     }
+    at.store_centre(st);
     let beta0 = add(mul(keep, get(&st.beta0)), mul(take, yv));
     put(&mut st.beta0, beta0);
     put(&mut st.w_sum, w_new);
@@ -411,7 +437,8 @@ fn update_lanes<const N: usize, const R: usize>(
     put(&mut st.n_data, n_data);
     let mut res = sub(yv, beta0);
     let mut proj_n_data = [zero; R];
-    for r in 0..R {
+    unrolled!(R, |r| {
+        at.gather_projection(st, r);
         let pj = &mut st.proj[r];
         res_at[r] = res;
         let wres = mul(w, res);
@@ -450,7 +477,8 @@ fn update_lanes<const N: usize, const R: usize>(
         put(&mut pj.n_data, proj_n_data[r]);
         s_at[r] = s;
         res = res_next;
-    }
+        at.store_projection(st, r);
+    });
     let res_last = res;
     // `Field::n_used`: the newest projection only once it has seen more than 2n samples.
     let res_used = if R > 1 {
@@ -471,7 +499,8 @@ fn update_lanes<const N: usize, const R: usize>(
     let mut dj_acc = zero;
     let mut any = zero; // all bits set in a lane with a projection not skipped
     let mut stat_w0 = zero;
-    for r in 0..R {
+    unrolled!(R, |r| {
+        at.gather_statistics(st, r);
         let pj = &mut st.proj[r];
         let s = s_at[r];
         let e = if r + 1 < R { res_at[r + 1] } else { res_last };
@@ -512,7 +541,9 @@ fn update_lanes<const N: usize, const R: usize>(
         let dj = mul(inv_w, inner);
         dj_acc = blend(add(dj_acc, dj), dj_acc, skip);
         any = or(any, andnot(skip, cmp::<_CMP_EQ_OQ>(zero, zero)));
-    }
+        at.store_statistics(st, r);
+    });
+    at.store_errors(st);
 
     // The metric step, as the diagonal branch of `Field::update_metric_in` with the
     // reference rules (`StepRule::step` without IDBD and with unbounded growth: a non-finite
@@ -533,6 +564,7 @@ fn update_lanes<const N: usize, const R: usize>(
     let transient = min(mul(t2, t2), one); // `f64::min`: 1 for NaN
     let pen_scale = div(mul(div(w, field_w), splat(p.penalty)), n_f);
     let pen4 = mul(pen_scale, splat(4.0));
+    at.gather_metric(st);
     let m: [__m256d; N] = std::array::from_fn(|i| get(&st.m[i]));
     // `max_abs`: a fold of `f64::max` from 0 (which skips NaN, as `max(x, acc)` does).
     let max_step = mul(splat(0.1), m.iter().fold(zero, |acc, &mi| max(andnot(sign, mi), acc)));
@@ -563,6 +595,7 @@ fn update_lanes<const N: usize, const R: usize>(
     // `Field::anneal_lambda`.
     let (tau, fin) = (p.tau_lambda, p.final_lambda);
     put(&mut st.lambda, add(mul(splat(tau), lam), splat((1.0 - tau) * fin)));
+    at.store_metric(st, b.len);
     fit
 }
 

@@ -104,51 +104,144 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
     }
 
     /// Loads the fields' state into `st` (all but `D`, `u_norm` and `p`, which the update
-    /// does not read: `β` comes along with its run).
+    /// does not read: `β` comes along with its run): [`Addr::gather_field`], then for each
+    /// projection [`Addr::gather_projection`] and [`Addr::gather_statistics`], then
+    /// [`Addr::gather_metric`]. The update calls them one by one, each just before it needs
+    /// its values, so that loaded values do not wait in registers.
+    #[cfg(test)]
+    #[target_feature(enable = "avx")]
+    pub(super) fn gather(&self, st: &mut FieldLanes) {
+        self.gather_field(st);
+        for r in 0..R {
+            self.gather_projection(st, r);
+            self.gather_statistics(st, r);
+        }
+        self.gather_metric(st);
+    }
+
+    /// Stores the state of the first `len` lanes of `st` to their fields (`M`, `D` and `α`
+    /// only where the lane took a metric step): the pieces the update stores as soon as their
+    /// values are final, in its order.
+    #[cfg(test)]
+    #[target_feature(enable = "avx")]
+    pub(super) fn scatter(&mut self, st: &FieldLanes, len: usize) {
+        self.store_centre(st);
+        for r in 0..R {
+            self.store_projection(st, r);
+        }
+        for r in 0..R {
+            self.store_statistics(st, r);
+        }
+        self.store_errors(st);
+        self.store_metric(st, len);
+    }
+
+    // Every `unsafe` block below: the addresses are readable and writable for their runs
+    // (invariant), and padding lanes' stores precede lane 0's (`store`). A piece stores only
+    // members that no later piece loads, so the update may run them interleaved.
+
+    /// `λ`, the weight sums, `β_0`, the error sums and `x_0`.
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(super) fn gather(&self, st: &mut FieldLanes) {
-        // SAFETY (every block): the addresses are readable for their runs (invariant).
+    pub(super) fn gather_field(&self, st: &mut FieldLanes) {
         let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_LAMBDA)) };
         put_run([&mut st.lambda, &mut st.w_sum, &mut st.n_data], v);
         let v = unsafe { load::<3>(run_at(&self.f, Field::RUN_BETA0)) };
         put_run([&mut st.beta0, &mut st.sum_e2, &mut st.sum_e_cv2], v);
-        put_n::<N>(&mut st.c, unsafe { load::<N>(data(&self.f, |f| &mut f.c)) });
         put_n::<N>(&mut st.x0, unsafe { load::<N>(data(&self.f, |f| &mut f.x0)) });
+    }
+
+    /// Projection `r`'s regression state (`u`, `SZ`, `SS`, `SR`, `β`, `SSE`, its weight
+    /// sums and the first two leave-one-out statistics, which share their run).
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn gather_projection(&self, st: &mut FieldLanes, r: usize) {
+        let (pl, pj) = (&mut st.proj[r], &self.pj[r]);
+        put_n::<N>(&mut pl.u, unsafe { load::<N>(data(pj, |p| &mut p.u)) });
+        put_n::<N>(&mut pl.sz, unsafe { load::<N>(data(pj, |p| &mut p.sz)) });
+        let v = unsafe { load::<4>(run_at(pj, Projection::RUN_SS)) };
+        put_run([&mut pl.ss, &mut pl.sr, &mut pl.beta, &mut pl.sse], v);
+        let v = unsafe { load::<4>(run_at(pj, Projection::RUN_W_SUM)) };
+        put_run([&mut pl.w_sum, &mut pl.n_data, &mut pl.stat_w, &mut pl.e], v);
+    }
+
+    /// Projection `r`'s last two leave-one-out statistics.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn gather_statistics(&self, st: &mut FieldLanes, r: usize) {
+        let v = unsafe { load::<2>(run_at(&self.pj[r], Projection::RUN_H)) };
+        put_run([&mut st.proj[r].h, &mut st.proj[r].r], v);
+    }
+
+    /// The centres, `M` and the learning rates.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn gather_metric(&self, st: &mut FieldLanes) {
+        put_n::<N>(&mut st.c, unsafe { load::<N>(data(&self.f, |f| &mut f.c)) });
         put_n::<N>(&mut st.m, unsafe { load::<N>(self.m) });
         put_n::<N>(&mut st.alpha, unsafe { load::<N>(data(&self.f, |f| &mut f.alpha)) });
-        for r in 0..R {
-            let pl = &mut st.proj[r];
-            put_n::<N>(&mut pl.u, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.u)) });
-            put_n::<N>(&mut pl.sz, unsafe { load::<N>(data(&self.pj[r], |p| &mut p.sz)) });
-            let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_SS)) };
-            put_run([&mut pl.ss, &mut pl.sr, &mut pl.beta, &mut pl.sse], v);
-            let v = unsafe { load::<4>(run_at(&self.pj[r], Projection::RUN_W_SUM)) };
-            put_run([&mut pl.w_sum, &mut pl.n_data, &mut pl.stat_w, &mut pl.e], v);
-            let v = unsafe { load::<2>(run_at(&self.pj[r], Projection::RUN_H)) };
-            put_run([&mut pl.h, &mut pl.r], v);
+    }
+
+    /// `x_0`.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn store_centre(&mut self, st: &FieldLanes) {
+        unsafe { store::<N>(data(&self.f, |f| &mut f.x0), get_n(&st.x0), ALL) };
+    }
+
+    /// Projection `r`'s regression state but its weight sums.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn store_projection(&mut self, st: &FieldLanes, r: usize) {
+        let (pl, pj) = (&st.proj[r], &self.pj[r]);
+        let z = _mm256_setzero_pd();
+        unsafe {
+            store::<N>(data(pj, |p| &mut p.u), get_n(&pl.u), ALL);
+            store::<N>(data(pj, |p| &mut p.sz), get_n(&pl.sz), ALL);
+            store::<N>(data(pj, |p| &mut p.p), get_n(&pl.p), ALL);
+            let u_norm = std::mem::offset_of!(Projection, u_norm);
+            store::<1>(run_at(pj, u_norm), [get(&pl.u_norm), z, z, z], ALL);
+            let v = [get(&pl.ss), get(&pl.sr), get(&pl.beta), get(&pl.sse)];
+            store::<4>(run_at(pj, Projection::RUN_SS), v, ALL);
         }
     }
 
-    /// Stores the state of the first `len` lanes of `st` to their fields (`M`, `D` and `α`
-    /// only where the lane took a metric step).
+    /// Projection `r`'s weight sums and leave-one-out statistics.
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(super) fn scatter(&mut self, st: &FieldLanes, len: usize) {
-        let all = [true; BATCH];
+    pub(super) fn store_statistics(&mut self, st: &FieldLanes, r: usize) {
+        let (pl, pj) = (&st.proj[r], &self.pj[r]);
+        let z = _mm256_setzero_pd();
+        unsafe {
+            let v = [get(&pl.w_sum), get(&pl.n_data), get(&pl.next.stat_w), get(&pl.next.e)];
+            store::<4>(run_at(pj, Projection::RUN_W_SUM), v, ALL);
+            let v = [get(&pl.next.h), get(&pl.next.r), z, z];
+            store::<2>(run_at(pj, Projection::RUN_H), v, ALL);
+        }
+    }
+
+    /// `β_0` and the error sums.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn store_errors(&mut self, st: &FieldLanes) {
+        let z = _mm256_setzero_pd();
+        let v = [get(&st.beta0), get(&st.next_sum_e2), get(&st.next_sum_e_cv2), z];
+        unsafe { store::<3>(run_at(&self.f, Field::RUN_BETA0), v, ALL) };
+    }
+
+    /// `M`, `D` and `α` of the first `len` lanes that took a metric step, `λ`, the weight
+    /// sums and the trust flags.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn store_metric(&mut self, st: &FieldLanes, len: usize) {
         let stepped: [bool; BATCH] = std::array::from_fn(|l| l < len && st.go[l]);
         let z = _mm256_setzero_pd();
-        // SAFETY (every block): the addresses are writable for their runs (invariant), and
-        // padding lanes' stores precede lane 0's (`store`).
         unsafe {
-            store::<N>(data(&self.f, |f| &mut f.x0), get_n(&st.x0), all);
             store::<N>(self.m, get_n(&st.m), stepped);
             store::<N>(self.d, get_n(&st.d), stepped);
             store::<N>(data(&self.f, |f| &mut f.alpha), get_n(&st.next_alpha), stepped);
             let v = [get(&st.lambda), get(&st.w_sum), get(&st.n_data), z];
-            store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, all);
-            let v = [get(&st.beta0), get(&st.next_sum_e2), get(&st.next_sum_e_cv2), z];
-            store::<3>(run_at(&self.f, Field::RUN_BETA0), v, all);
+            store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, ALL);
         }
         // A vector test, not `st.n_data[l]`: an access to `st` at a run-time offset would keep
         // the compiler from holding the lanes in registers.
@@ -158,29 +251,11 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
             // SAFETY: lane `l`'s field is writable (invariant).
             unsafe { (*self.f[l]).trustworthy = trusted >> l & 1 == 1 };
         }
-        for r in 0..R {
-            let pl = &st.proj[r];
-            let pj = &self.pj[r];
-            // SAFETY: as above.
-            unsafe {
-                store::<N>(data(pj, |p| &mut p.u), get_n(&pl.u), all);
-                store::<N>(data(pj, |p| &mut p.sz), get_n(&pl.sz), all);
-                store::<N>(data(pj, |p| &mut p.p), get_n(&pl.p), all);
-                let u_norm = std::mem::offset_of!(Projection, u_norm);
-                store::<1>(run_at(pj, u_norm), [get(&pl.u_norm), z, z, z], all);
-                let v = [get(&pl.ss), get(&pl.sr), get(&pl.beta), get(&pl.sse)];
-                store::<4>(run_at(pj, Projection::RUN_SS), v, all);
-                let v = [get(&pl.w_sum), get(&pl.n_data), get(&pl.next.stat_w), get(&pl.next.e)];
-                store::<4>(run_at(pj, Projection::RUN_W_SUM), v, all);
-                store::<2>(
-                    run_at(pj, Projection::RUN_H),
-                    [get(&pl.next.h), get(&pl.next.r), z, z],
-                    all,
-                );
-            }
-        }
     }
 }
+
+/// Every lane stored.
+const ALL: [bool; BATCH] = [true; BATCH];
 
 /// The four lanes of `v` to `dst`.
 #[target_feature(enable = "avx")]
