@@ -31,7 +31,7 @@ use super::super::field::Field;
 #[cfg(test)]
 use super::super::field::Projection;
 use super::super::params::LwprParams;
-use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP, Steps};
+use super::Steps;
 
 /// Fields per batch (one per lane of a 256-bit register).
 pub(crate) const BATCH: usize = 4;
@@ -404,6 +404,7 @@ fn update_lanes<const N: usize, const R: usize>(
         _mm256_or_pd as or, _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
         _mm256_xor_pd as xor,
     };
+    use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP};
     use tiles::{get, put};
     // `blend(a, b, m)`: `b` where `m`, else `a` (`if m { b } else { a }`).
     let x: &[f64; N] = x[..N].try_into().expect("N inputs");
