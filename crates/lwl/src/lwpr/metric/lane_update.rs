@@ -396,6 +396,7 @@ fn update_lanes<const N: usize, const R: usize>(
     y: f64,
     p: &LwprParams,
 ) -> L {
+    use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP};
     use std::arch::x86_64::{
         __m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NLE_UQ,
         _CMP_ORD_Q, _mm256_add_pd as add, _mm256_and_pd as and, _mm256_andnot_pd as andnot,
@@ -404,7 +405,6 @@ fn update_lanes<const N: usize, const R: usize>(
         _mm256_or_pd as or, _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
         _mm256_xor_pd as xor,
     };
-    use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP};
     use tiles::{get, put};
     // `blend(a, b, m)`: `b` where `m`, else `a` (`if m { b } else { a }`).
     let x: &[f64; N] = x[..N].try_into().expect("N inputs");
@@ -436,6 +436,10 @@ fn update_lanes<const N: usize, const R: usize>(
     put(&mut st.w_sum, w_new);
     let n_data = add(mul(lam, get(&st.n_data)), one);
     put(&mut st.n_data, n_data);
+    // `Field::anneal_lambda` (the update goes on with the old λ).
+    let (tau, fin) = (p.tau_lambda, p.final_lambda);
+    put(&mut st.lambda, add(mul(splat(tau), lam), splat((1.0 - tau) * fin)));
+    at.store_weights(st, b.len);
     let mut res = sub(yv, beta0);
     let mut proj_n_data = [zero; R];
     unrolled!(R, |r| {
@@ -593,9 +597,6 @@ fn update_lanes<const N: usize, const R: usize>(
         put(&mut st.next_alpha[i], blend(alpha, mul(alpha, half), and(refused, finite)));
     }
 
-    // `Field::anneal_lambda`.
-    let (tau, fin) = (p.tau_lambda, p.final_lambda);
-    put(&mut st.lambda, add(mul(splat(tau), lam), splat((1.0 - tau) * fin)));
     at.store_metric(st, b.len);
     fit
 }

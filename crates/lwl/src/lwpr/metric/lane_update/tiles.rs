@@ -132,6 +132,7 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         for r in 0..R {
             self.store_statistics(st, r);
         }
+        self.store_weights(st, len);
         self.store_errors(st);
         self.store_metric(st, len);
     }
@@ -229,20 +230,25 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         unsafe { store::<3>(run_at(&self.f, Field::RUN_BETA0), v, ALL) };
     }
 
-    /// `M`, `D` and `α` of the first `len` lanes that took a metric step, `λ`, the weight
-    /// sums and the trust flags.
+    /// `M`, `D` and `α` of the first `len` lanes that took a metric step.
     #[target_feature(enable = "avx")]
     #[inline]
     pub(super) fn store_metric(&mut self, st: &FieldLanes, len: usize) {
         let stepped: [bool; BATCH] = std::array::from_fn(|l| l < len && st.go[l]);
-        let z = _mm256_setzero_pd();
         unsafe {
             store::<N>(self.m, get_n(&st.m), stepped);
             store::<N>(self.d, get_n(&st.d), stepped);
             store::<N>(data(&self.f, |f| &mut f.alpha), get_n(&st.next_alpha), stepped);
-            let v = [get(&st.lambda), get(&st.w_sum), get(&st.n_data), z];
-            store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, ALL);
         }
+    }
+
+    /// `λ`, the weight sums and the trust flags of the first `len` lanes.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) fn store_weights(&mut self, st: &FieldLanes, len: usize) {
+        let z = _mm256_setzero_pd();
+        let v = [get(&st.lambda), get(&st.w_sum), get(&st.n_data), z];
+        unsafe { store::<3>(run_at(&self.f, Field::RUN_LAMBDA), v, ALL) };
         // A vector test, not `st.n_data[l]`: an access to `st` at a run-time offset would keep
         // the compiler from holding the lanes in registers.
         let two_n = _mm256_set1_pd(2.0 * N as f64);
