@@ -800,9 +800,8 @@ impl OutputModel {
     }
 }
 
-/// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`), compiled
-/// for AVX-512, AVX2 and AVX as well, like [`blend_in`].
-#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
+/// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`).
+#[inline(always)]
 fn collect_active(
     out: &OutputModel,
     diag: bool,
@@ -814,10 +813,26 @@ fn collect_active(
 ) -> bool {
     if diag && out.n < BLOCKED_FROM && !out.may_confine(diag, q_lim, hint) {
         // The exhaustive scan of `scan_hinted`, compacting the active fields without a
-        // branch per block (the same fields, order and `q`).
+        // branch per block (the same fields, order and `q`); it picks its own kernel, so
+        // it is called from here, without the dispatch of `scan_active`.
         out.small.collect(out.n, x, q_lim, active);
         return false;
     }
+    scan_active(out, diag, x, q_lim, dx, hint, active)
+}
+
+/// `OutputModel::scan_hinted` collecting into `active`, compiled for AVX-512, AVX2 and AVX as
+/// well, like [`blend_in`].
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
+fn scan_active(
+    out: &OutputModel,
+    diag: bool,
+    x: &[f64],
+    q_lim: f64,
+    dx: &mut [f64],
+    hint: usize,
+    active: &mut Vec<(usize, f64)>,
+) -> bool {
     out.scan_hinted(diag, x, q_lim, dx, hint, |k, q| active.push((k, q)))
 }
 

@@ -86,7 +86,9 @@ impl Batch {
 
     #[inline(always)]
     pub(crate) fn push(&mut self, k: usize, q: f64, w: f64, r: usize) {
-        let l = self.len;
+        debug_assert!(self.len < BATCH, "a full batch is flushed before the next push");
+        // The remainder is `len` itself and spares the three bounds checks.
+        let l = self.len % BATCH;
         (self.k[l], self.q[l], self.w[l], self.r) = (k, q, w, r);
         self.len += 1;
     }
@@ -397,6 +399,7 @@ fn update_lanes<const N: usize, const R: usize>(
     p: &LwprParams,
 ) -> L {
     use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP};
+    use crate::kernel::Kernel;
     use std::arch::x86_64::{
         __m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NLE_UQ,
         _CMP_ORD_Q, _mm256_add_pd as add, _mm256_and_pd as and, _mm256_andnot_pd as andnot,
@@ -555,8 +558,14 @@ fn update_lanes<const N: usize, const R: usize>(
     // gradient takes no step; a step shrinking |M_ii| by more than its limit is refused and
     // halves α). Computed in every lane; a lane that takes no step keeps its field's `M`,
     // `D` and `α`.
-    let dw_dq: L = std::array::from_fn(|l| p.kernel.dweight_dq(b.q[l], b.w[l]));
-    let dw_dq = get(&dw_dq);
+    // `Kernel::dweight_dq`.
+    let dw_dq = match p.kernel {
+        Kernel::Gaussian => mul(splat(-0.5), w),
+        Kernel::BiSquare => {
+            let t = sub(one, mul(splat(0.25), get(&b.q)));
+            and(mul(splat(-0.5), t), cmp::<_CMP_GT_OQ>(t, zero))
+        }
+    };
     // The negated tests of the per-field code (the same outcome for NaN).
     let go = and(
         and(any, cmp::<_CMP_NLE_UQ>(get(&st.n_data), two_n)),
