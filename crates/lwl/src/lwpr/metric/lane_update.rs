@@ -214,8 +214,6 @@ pub(crate) struct FieldLanes {
     /// `sum_e2` and `sum_e_cv2` after the update (as [`LooLanes`]).
     next_sum_e2: L,
     next_sum_e_cv2: L,
-    /// Whether the lane took a metric step (changed `M`, `D`, `α`).
-    go: [bool; BATCH],
     proj: [ProjLanes; MAX_N],
 }
 
@@ -235,18 +233,17 @@ impl FieldLanes {
         sum_e_cv2: Z,
         next_sum_e2: Z,
         next_sum_e_cv2: Z,
-        go: [false; BATCH],
         proj: [ProjLanes::ZERO; MAX_N],
     };
 
     /// Lane `l` from `f`, value by value (the oracle of `tiles.rs`).
     #[cfg(test)]
     fn load<const N: usize, const R: usize>(&mut self, l: usize, f: &Field) {
-        // `D` is not read: only a lane that steps writes `M`, `D` and `α` back.
-        let (c, x0, m, alpha) = (&f.c[..N], &f.x0[..N], &f.metric.m()[..N], &f.alpha[..N]);
+        let (c, x0, alpha) = (&f.c[..N], &f.x0[..N], &f.alpha[..N]);
+        let (m, d) = (&f.metric.m()[..N], &f.metric.d()[..N]);
         for i in 0..N {
             (self.c[i][l], self.x0[i][l]) = (c[i], x0[i]);
-            (self.m[i][l], self.alpha[i][l]) = (m[i], alpha[i]);
+            (self.m[i][l], self.d[i][l], self.alpha[i][l]) = (m[i], d[i], alpha[i]);
         }
         self.lambda[l] = f.lambda;
         self.w_sum[l] = f.w_sum;
@@ -266,12 +263,10 @@ impl FieldLanes {
         for i in 0..N {
             x0[i] = self.x0[i][l];
         }
-        if self.go[l] {
-            let (m, d) = f.metric.diagonal_mut();
-            let (m, d, alpha) = (&mut m[..N], &mut d[..N], &mut f.alpha[..N]);
-            for i in 0..N {
-                (m[i], d[i], alpha[i]) = (self.m[i][l], self.d[i][l], self.next_alpha[i][l]);
-            }
+        let (m, d) = f.metric.diagonal_mut();
+        let (m, d, alpha) = (&mut m[..N], &mut d[..N], &mut f.alpha[..N]);
+        for i in 0..N {
+            (m[i], d[i], alpha[i]) = (self.m[i][l], self.d[i][l], self.next_alpha[i][l]);
         }
         f.lambda = self.lambda[l];
         f.w_sum = self.w_sum[l];
@@ -404,8 +399,8 @@ fn update_lanes<const N: usize, const R: usize>(
         __m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NLE_UQ,
         _CMP_ORD_Q, _mm256_add_pd as add, _mm256_and_pd as and, _mm256_andnot_pd as andnot,
         _mm256_blendv_pd as blend, _mm256_cmp_pd as cmp, _mm256_div_pd as div,
-        _mm256_max_pd as max, _mm256_min_pd as min, _mm256_movemask_pd, _mm256_mul_pd as mul,
-        _mm256_or_pd as or, _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
+        _mm256_max_pd as max, _mm256_min_pd as min, _mm256_mul_pd as mul, _mm256_or_pd as or,
+        _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
         _mm256_xor_pd as xor,
     };
     use tiles::{get, put};
@@ -571,8 +566,6 @@ fn update_lanes<const N: usize, const R: usize>(
         and(any, cmp::<_CMP_NLE_UQ>(get(&st.n_data), two_n)),
         cmp::<_CMP_NLE_UQ>(stat_w0, zero),
     );
-    let go = _mm256_movemask_pd(go);
-    st.go = std::array::from_fn(|l| go >> l & 1 == 1);
     let t = div(get(&st.next_sum_e2), add(get(&st.next_sum_e_cv2), splat(1e-10)));
     let t2 = mul(t, t); // `powi(4)` is two squarings
     let transient = min(mul(t2, t2), one); // `f64::min`: 1 for NaN
@@ -601,12 +594,15 @@ fn update_lanes<const N: usize, const R: usize>(
         let finite = cmp::<_CMP_LT_OQ>(andnot(sign, g), inf);
         let taken = andnot(refused, finite);
         let m_new = sub(mi, and(taken, step));
-        put(&mut st.m[i], m_new);
-        put(&mut st.d[i], mul(m_new, m_new));
-        put(&mut st.next_alpha[i], blend(alpha, mul(alpha, half), and(refused, finite)));
+        let alpha_new = blend(alpha, mul(alpha, half), and(refused, finite));
+        // A lane that takes no step stores its field's `M`, `D` and `α` back as they were.
+        let d_old = get(&st.d[i]);
+        put(&mut st.m[i], blend(mi, m_new, go));
+        put(&mut st.d[i], blend(d_old, mul(m_new, m_new), go));
+        put(&mut st.next_alpha[i], blend(alpha, alpha_new, go));
     }
 
-    at.store_metric(st, b.len);
+    at.store_metric(st);
     fit
 }
 

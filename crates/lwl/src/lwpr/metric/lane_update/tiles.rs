@@ -8,7 +8,7 @@
 //!
 //! Padding lanes (from `b.len` on) read lane 0's field. Their results are stored to it
 //! too, before lane 0's own, which overwrite them: the stores need no test of the lane
-//! count (only `M`, `D` and `α` test whether the lane took a metric step).
+//! count.
 
 use std::arch::x86_64::*;
 use std::marker::PhantomData;
@@ -103,8 +103,8 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         a
     }
 
-    /// Loads the fields' state into `st` (all but `D`, `u_norm` and `p`, which the update
-    /// does not read: `β` comes along with its run): [`Addr::gather_field`], then for each
+    /// Loads the fields' state into `st` (all but `u_norm` and `p`, which the update does
+    /// not read: `β` comes along with its run): [`Addr::gather_field`], then for each
     /// projection [`Addr::gather_projection`] and [`Addr::gather_statistics`], then
     /// [`Addr::gather_metric`]. The update calls them one by one, each just before it needs
     /// its values, so that loaded values do not wait in registers.
@@ -119,9 +119,8 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         self.gather_metric(st);
     }
 
-    /// Stores the state of the first `len` lanes of `st` to their fields (`M`, `D` and `α`
-    /// only where the lane took a metric step): the pieces the update stores as soon as their
-    /// values are final, in its order.
+    /// Stores the state of the first `len` lanes of `st` to their fields: the pieces the
+    /// update stores as soon as their values are final, in its order.
     #[cfg(test)]
     #[target_feature(enable = "avx")]
     pub(super) fn scatter(&mut self, st: &FieldLanes, len: usize) {
@@ -134,7 +133,7 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         }
         self.store_weights(st, len);
         self.store_errors(st);
-        self.store_metric(st, len);
+        self.store_metric(st);
     }
 
     // Every `unsafe` block below: the addresses are readable and writable for their runs
@@ -174,12 +173,13 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         put_run([&mut st.proj[r].h, &mut st.proj[r].r], v);
     }
 
-    /// The centres, `M` and the learning rates.
+    /// The centres, `M`, `D` and the learning rates.
     #[target_feature(enable = "avx")]
     #[inline]
     pub(super) fn gather_metric(&self, st: &mut FieldLanes) {
         put_n::<N>(&mut st.c, unsafe { load::<N>(data(&self.f, |f| &mut f.c)) });
         put_n::<N>(&mut st.m, unsafe { load::<N>(self.m) });
+        put_n::<N>(&mut st.d, unsafe { load::<N>(self.d) });
         put_n::<N>(&mut st.alpha, unsafe { load::<N>(data(&self.f, |f| &mut f.alpha)) });
     }
 
@@ -230,15 +230,14 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
         unsafe { store::<3>(run_at(&self.f, Field::RUN_BETA0), v, ALL) };
     }
 
-    /// `M`, `D` and `α` of the first `len` lanes that took a metric step.
+    /// `M`, `D` and `α` (a lane that took no metric step holds its field's, unchanged).
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(super) fn store_metric(&mut self, st: &FieldLanes, len: usize) {
-        let stepped: [bool; BATCH] = std::array::from_fn(|l| l < len && st.go[l]);
+    pub(super) fn store_metric(&mut self, st: &FieldLanes) {
         unsafe {
-            store::<N>(self.m, get_n(&st.m), stepped);
-            store::<N>(self.d, get_n(&st.d), stepped);
-            store::<N>(data(&self.f, |f| &mut f.alpha), get_n(&st.next_alpha), stepped);
+            store::<N>(self.m, get_n(&st.m), ALL);
+            store::<N>(self.d, get_n(&st.d), ALL);
+            store::<N>(data(&self.f, |f| &mut f.alpha), get_n(&st.next_alpha), ALL);
         }
     }
 
@@ -354,7 +353,6 @@ mod tests {
         (st.lambda, st.w_sum, st.n_data) = (lanes(rng), lanes(rng), lanes(rng));
         (st.beta0, st.sum_e2, st.sum_e_cv2) = (lanes(rng), lanes(rng), lanes(rng));
         (st.next_sum_e2, st.next_sum_e_cv2) = (lanes(rng), lanes(rng));
-        st.go = std::array::from_fn(|_| rng.random());
         for pl in &mut st.proj {
             (pl.u, pl.sz, pl.p) = (vecs(rng), vecs(rng), vecs(rng));
             (pl.u_norm, pl.ss, pl.sr, pl.beta) = (lanes(rng), lanes(rng), lanes(rng), lanes(rng));
@@ -393,7 +391,7 @@ mod tests {
     /// Lane `l`'s values that the update reads, as bits.
     fn read_bits<const N: usize, const R: usize>(st: &FieldLanes, l: usize) -> Vec<u64> {
         let mut out = Vec::new();
-        for a in [&st.c, &st.x0, &st.m, &st.alpha] {
+        for a in [&st.c, &st.x0, &st.m, &st.d, &st.alpha] {
             out.extend(a[..N].iter().map(|v| v[l].to_bits()));
         }
         for v in [st.lambda, st.w_sum, st.n_data, st.beta0, st.sum_e2, st.sum_e_cv2] {
