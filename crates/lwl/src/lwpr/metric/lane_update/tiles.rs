@@ -104,16 +104,18 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
     }
 
     /// Loads the fields' state into `st` (all but `u_norm` and `p`, which the update does
-    /// not read: `β` comes along with its run): [`Addr::gather_field`], then for each
-    /// projection [`Addr::gather_projection`] and [`Addr::gather_statistics`], then
-    /// [`Addr::gather_metric`]. The update calls them one by one, each just before it needs
-    /// its values, so that loaded values do not wait in registers.
+    /// not read: `β` comes along with its run): [`Addr::gather_field`], each projection's
+    /// [`Addr::gather_projection`], each projection's [`Addr::gather_statistics`], then
+    /// [`Addr::gather_metric`]. The update calls them in this order, one by one, each just
+    /// before it needs its values, so that loaded values do not wait in registers.
     #[cfg(test)]
     #[target_feature(enable = "avx")]
     pub(super) fn gather(&self, st: &mut FieldLanes) {
         self.gather_field(st);
         for r in 0..R {
             self.gather_projection(st, r);
+        }
+        for r in 0..R {
             self.gather_statistics(st, r);
         }
         self.gather_metric(st);
@@ -125,20 +127,21 @@ impl<'a, const N: usize, const R: usize> Addr<'a, N, R> {
     #[target_feature(enable = "avx")]
     pub(super) fn scatter(&mut self, st: &FieldLanes, len: usize) {
         self.store_centre(st);
+        self.store_weights(st, len);
         for r in 0..R {
             self.store_projection(st, r);
         }
         for r in 0..R {
             self.store_statistics(st, r);
         }
-        self.store_weights(st, len);
         self.store_errors(st);
         self.store_metric(st);
     }
 
-    // Every `unsafe` block below: the addresses are readable and writable for their runs
-    // (invariant), and padding lanes' stores precede lane 0's (`store`). A piece stores only
-    // members that no later piece loads, so the update may run them interleaved.
+    // SAFETY (every `unsafe` block of the pieces below): the addresses are readable and
+    // writable for their runs (invariant), and padding lanes' stores precede lane 0's
+    // (`store`). A piece stores only members that no later piece loads, so the update may
+    // run them interleaved.
 
     /// `λ`, the weight sums, `β_0`, the error sums and `x_0`.
     #[target_feature(enable = "avx")]
