@@ -542,7 +542,15 @@ impl OutputModel {
         // update them; `active` keeps its capacity across calls.
         s.active.clear();
         let active = &mut s.active;
-        let confined = collect_active(self, diag, &s.xn, q_lim, &mut s.dx, *hint, active);
+        let confined = if diag && n < BLOCKED_FROM && !self.may_confine(diag, q_lim, *hint) {
+            // The exhaustive scan of `scan_hinted`, compacting the active fields without a
+            // branch per block (the same fields, order and `q`); it picks its own kernel, so
+            // it is called from here, without the dispatch of `collect_active`.
+            self.small.collect(n, &s.xn, q_lim, active);
+            false
+        } else {
+            collect_active(self, diag, &s.xn, q_lim, &mut s.dx, *hint, active)
+        };
         let batched = lane_update::applies(p, n);
         let mut batch = Batch::default();
         for j in 0..s.active.len() {
@@ -800,31 +808,10 @@ impl OutputModel {
     }
 }
 
-/// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`).
-#[inline(always)]
-fn collect_active(
-    out: &OutputModel,
-    diag: bool,
-    x: &[f64],
-    q_lim: f64,
-    dx: &mut [f64],
-    hint: usize,
-    active: &mut Vec<(usize, f64)>,
-) -> bool {
-    if diag && out.n < BLOCKED_FROM && !out.may_confine(diag, q_lim, hint) {
-        // The exhaustive scan of `scan_hinted`, compacting the active fields without a
-        // branch per block (the same fields, order and `q`); it picks its own kernel, so
-        // it is called from here, without the dispatch of `scan_active`.
-        out.small.collect(out.n, x, q_lim, active);
-        return false;
-    }
-    scan_active(out, diag, x, q_lim, dx, hint, active)
-}
-
-/// `OutputModel::scan_hinted` collecting into `active`, compiled for AVX-512, AVX2 and AVX as
-/// well, like [`blend_in`].
+/// The active fields `(k, q)` at `x` into `active` (see `OutputModel::scan_hinted`), compiled
+/// for AVX-512, AVX2 and AVX as well, like [`blend_in`].
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2", "x86_64+avx"))]
-fn scan_active(
+fn collect_active(
     out: &OutputModel,
     diag: bool,
     x: &[f64],
