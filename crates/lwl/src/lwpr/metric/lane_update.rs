@@ -498,6 +498,7 @@ fn update_lanes<const N: usize, const R: usize>(
     let start = max(div(splat(LOO_START_FRACTION), sub(one, lam)), n_f);
     let start = blend(n_f, start, cmp::<_CMP_LT_OQ>(lam, one));
     let field_w = w_new;
+    let inv_w = div(one, field_w);
     let max_leverage = splat(MAX_LEVERAGE);
     let mut dj_acc = zero;
     let mut any = zero; // all bits set in a lane with a projection not skipped
@@ -537,7 +538,6 @@ fn update_lanes<const N: usize, const R: usize>(
             put(&mut st.next_sum_e2, blend(sum_e2, e2_old, skip));
             put(&mut st.next_sum_e_cv2, blend(sum_e_cv2, e_cv2_old, skip));
         }
-        let inv_w = div(one, field_w);
         let two_ps = mul(two, ps);
         let inner = sub(mul(e_cv, e_cv), mul(mul(two_ps, e), h_old));
         let inner = sub(sub(inner, mul(mul(two_ps, ps), r_old)), mul(e_new, inv_w));
