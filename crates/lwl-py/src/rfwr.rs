@@ -80,6 +80,7 @@ impl PyLearner for Rfwr {
             ("outlier_phi", Float(p.outlier_phi)),
             ("min_samples", Float(p.min_samples)),
             ("max_growth", Float(p.max_growth)),
+            ("transient_damping", Bool(p.transient_damping)),
             ("kernel", Text(kernel_name(p.kernel).into())),
             ("cutoff", Float(p.cutoff)),
             ("norm_in", List(p.norm_in.clone())),

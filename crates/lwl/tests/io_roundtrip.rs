@@ -247,7 +247,7 @@ fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
     train(params, 0, 400, &mut model);
     let json = String::from_utf8(file_of(model).to_bytes(Encoding::Json).unwrap()).unwrap();
     let old = json
-        .replacen("\"format_version\":2", "\"format_version\":1", 1)
+        .replacen("\"format_version\":3", "\"format_version\":1", 1)
         .replacen("\"bounded_steps\":false,", "", 1)
         .replacen("\"reference_steps\":false,", "", 1);
     assert!(old.contains("\"format_version\":1") && !old.contains("bounded_steps"));
@@ -261,13 +261,60 @@ fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
     assert!(r.contains("binary format version 1") && r.contains("earlier lwl"), "{r}");
 }
 
+/// Version 2 (before RFWR's `transient_damping` and `e_fit`): an RFWR JSON file loads with
+/// the damping off and `e_fit = 0`, so the model goes on learning exactly as that build's
+/// did; its binary files are refused by name, while the binary layouts of the other
+/// learners did not change and version-2 files of theirs still load.
+#[test]
+fn version_2_rfwr_json_loads_undamped_and_its_binary_is_refused_by_name() {
+    let params = RfwrParams::new(2, 2).init_d(25.0).seed(7).transient_damping(false);
+    let mut model = Model::Rfwr(params.build().unwrap());
+    teach(&mut model, 0, 1500, false);
+    let file = other_file(model);
+    let json = String::from_utf8(file.to_bytes(Encoding::Json).unwrap()).unwrap();
+    let stripped = without_e_fit(&json.replacen("\"transient_damping\":false,", "", 1));
+    let old = stripped.replacen("\"format_version\":3", "\"format_version\":2", 1);
+    assert!(!old.contains("transient_damping") && !old.contains("e_fit"));
+    let (mut loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
+    let Model::Rfwr(m) = &loaded.model else { unreachable!() };
+    assert!(!m.params().transient_damping);
+    assert!(m.fields().iter().all(|f| f.e_fit == 0.0));
+    // It continues as the undamped original would (the damping ignores `e_fit`).
+    let mut original = file;
+    assert_eq!(
+        teach(&mut loaded.model, 1500, 300, false),
+        teach(&mut original.model, 1500, 300, false)
+    );
+    let mut bin = original.to_bytes(Encoding::Binary).unwrap();
+    bin[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let r = reason(&bin);
+    assert!(r.contains("binary format version 2") && r.contains("rfwr"), "{r}");
+    let mut lwpr_bin = valid(Encoding::Binary);
+    lwpr_bin[8..12].copy_from_slice(&2u32.to_le_bytes());
+    assert!(ModelFile::from_bytes(&lwpr_bin).is_ok());
+}
+
+/// Removes every `"e_fit":<number>,` member of a JSON text.
+fn without_e_fit(json: &str) -> String {
+    let mut out = String::with_capacity(json.len());
+    let mut rest = json;
+    while let Some(i) = rest.find("\"e_fit\":") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i..];
+        let end = after.find(',').expect("e_fit is followed by another member");
+        rest = &after[end + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
 #[test]
 fn damaged_json_files_are_rejected() {
     let json = String::from_utf8(valid(Encoding::Json)).unwrap();
     for (from, to, expect) in [
         ("\"lwl-model\"", "\"lwl-modem\"", "magic"),
-        ("\"format_version\":2", "\"format_version\":3", "version"),
-        ("\"format_version\":2", "\"format_version\":0", "version"),
+        ("\"format_version\":3", "\"format_version\":4", "version"),
+        ("\"format_version\":3", "\"format_version\":0", "version"),
         ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"lwpq\"", "unknown algorithm"),
         ("\"w_gen\":0.2", "\"w_gen\":1.2", "w_gen"),
         ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\"]", "names"),

@@ -151,6 +151,7 @@ class RFWR:
     outlier_phi: float
     min_samples: float
     max_growth: float
+    transient_damping: bool
     kernel: Literal["gaussian", "bisquare"]
     cutoff: float
     norm_in: list[float]
@@ -181,6 +182,7 @@ class RFWR:
         outlier_phi: float = ...,
         min_samples: float = ...,
         max_growth: float = ...,
+        transient_damping: bool = ...,
         kernel: Literal["gaussian", "bisquare"] = ...,
         cutoff: float = ...,
         norm_in: Union[float, Sequence[float], _ArrayLike] = ...,

@@ -270,6 +270,7 @@ class RFWRRegressor(_IncrementalRegressor):
         outlier_phi: float = 2.576,
         min_samples: float = 0.0,
         max_growth: float = 10.0,
+        transient_damping: bool = True,
         kernel: str = "gaussian",
         cutoff: float = 0.001,
         norm_in: Union[float, Sequence[float], None] = None,
@@ -299,6 +300,7 @@ class RFWRRegressor(_IncrementalRegressor):
         self.outlier_phi = outlier_phi
         self.min_samples = min_samples
         self.max_growth = max_growth
+        self.transient_damping = transient_damping
         self.kernel = kernel
         self.cutoff = cutoff
         self.norm_in = norm_in

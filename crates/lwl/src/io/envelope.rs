@@ -31,12 +31,17 @@ pub const BINARY_MAGIC: &[u8; 8] = b"LWLMODEL";
 /// The format version this build writes.
 ///
 /// Version 2 added parameters (`cv_folds` of LWR/LWPLS, `reference_steps` and
-/// `bounded_steps` of LWPR). JSON names its members, so a version-1 JSON file still loads
-/// (absent parameters take their defaults); the binary encoding is positional, so a
-/// version-1 binary file cannot be read and is refused with a message that says so.
-pub const FORMAT_VERSION: u32 = 2;
+/// `bounded_steps` of LWPR); version 3 added RFWR's `transient_damping` parameter and its
+/// fields' `e_fit` trace (absent, they read `false` and 0: the model goes on learning as the
+/// build that wrote it did). JSON names its members, so older JSON files still load; the
+/// binary encoding is positional, so a binary file older than its learner's layout
+/// ([`Persist::OLDEST_BINARY`]: 2 for LWPR, LWR and LWPLS, 3 for RFWR) cannot be read and is
+/// refused with a message that says so.
+pub const FORMAT_VERSION: u32 = 3;
 /// The oldest JSON format version this build reads.
 const OLDEST_JSON_VERSION: u32 = 1;
+/// The oldest binary format version any learner's layout is still read from.
+const OLDEST_BINARY_VERSION: u32 = 2;
 const HEADER_LEN: usize = 24;
 
 /// A learner whose state can be saved in the envelope.
@@ -47,6 +52,8 @@ const HEADER_LEN: usize = 24;
 pub trait Persist: Sized {
     /// The name in the envelope's `algorithm` member.
     const ALGORITHM: &'static str;
+    /// The oldest binary format version whose parameter and state layout is this build's.
+    const OLDEST_BINARY: u32 = OLDEST_BINARY_VERSION;
     /// The learner's parameter struct, for reading.
     type Params: DeserializeOwned;
     /// A borrowed view of the parameters, for writing (same encoding as `Params`).
@@ -134,14 +141,15 @@ pub(crate) fn from_json<T: Persist>(bytes: &[u8]) -> Result<T> {
     T::from_parts(body.params, body.state, bytes.len())
 }
 
-fn check_binary_version(v: u32) -> Result<()> {
-    if v == FORMAT_VERSION {
+fn check_binary_version(v: u32, oldest: u32, algorithm: &str) -> Result<()> {
+    if (oldest..=FORMAT_VERSION).contains(&v) {
         Ok(())
-    } else if v < FORMAT_VERSION {
+    } else if v < oldest {
         Err(format(format!(
-            "binary format version {v} was written by an earlier lwl whose parameters are laid \
-             out differently; this build reads binary version {FORMAT_VERSION} (JSON files of \
-             version {v} still load: save the model as .json with the build that wrote it)"
+            "binary format version {v} was written by an earlier lwl whose {algorithm} \
+             parameters are laid out differently; this build reads {algorithm} binary versions \
+             {oldest}-{FORMAT_VERSION} (JSON files of version {v} still load: save the model as \
+             .json with the build that wrote it)"
         )))
     } else {
         Err(format(format!(
@@ -167,6 +175,7 @@ pub(crate) fn to_binary<T: Persist>(meta: &Meta, model: &T) -> Result<Vec<u8>> {
 
 /// The checked payload of a binary file, split after its head.
 pub(crate) struct BinaryHead<'a> {
+    pub version: u32,
     pub algorithm: String,
     pub meta: Meta,
     pub rest: &'a [u8],
@@ -182,7 +191,8 @@ pub(crate) fn binary_head(bytes: &[u8]) -> Result<BinaryHead<'_>> {
     }
     let u32_at =
         |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
-    check_binary_version(u32_at(8))?;
+    let version = u32_at(8);
+    check_binary_version(version, OLDEST_BINARY_VERSION, "model")?;
     let mut len = [0u8; 8];
     len.copy_from_slice(&bytes[12..20]);
     let declared = u64::from_le_bytes(len);
@@ -200,11 +210,13 @@ pub(crate) fn binary_head(bytes: &[u8]) -> Result<BinaryHead<'_>> {
     }
     let ((algorithm, meta), rest): ((String, Meta), &[u8]) =
         postcard::take_from_bytes(payload).map_err(|e| format(format!("invalid head: {e}")))?;
-    Ok(BinaryHead { algorithm, meta, rest })
+    Ok(BinaryHead { version, algorithm, meta, rest })
 }
 
-/// Decodes parameters and state of algorithm `T` from the rest of a binary payload.
-pub(crate) fn from_binary<T: Persist>(rest: &[u8], file_len: usize) -> Result<T> {
+/// Decodes parameters and state of algorithm `T` from the rest of a binary payload of
+/// format `version`.
+pub(crate) fn from_binary<T: Persist>(version: u32, rest: &[u8], file_len: usize) -> Result<T> {
+    check_binary_version(version, T::OLDEST_BINARY, T::ALGORITHM)?;
     let dec =
         |what: &str, e: postcard::Error| format(format!("invalid {} {what}: {e}", T::ALGORITHM));
     let (params, rest): (T::Params, &[u8]) =

@@ -166,13 +166,14 @@ impl Model {
         }
     }
 
-    fn from_binary(algorithm: &str, rest: &[u8], file_len: usize) -> Result<Model> {
-        match algorithm {
+    fn from_binary(head: &envelope::BinaryHead<'_>, file_len: usize) -> Result<Model> {
+        let (v, rest) = (head.version, head.rest);
+        match head.algorithm.as_str() {
             // each learner
-            Lwpr::ALGORITHM => Ok(Model::Lwpr(envelope::from_binary(rest, file_len)?)),
-            Rfwr::ALGORITHM => Ok(Model::Rfwr(envelope::from_binary(rest, file_len)?)),
-            Lwr::ALGORITHM => Ok(Model::Lwr(envelope::from_binary(rest, file_len)?)),
-            Lwpls::ALGORITHM => Ok(Model::Lwpls(envelope::from_binary(rest, file_len)?)),
+            Lwpr::ALGORITHM => Ok(Model::Lwpr(envelope::from_binary(v, rest, file_len)?)),
+            Rfwr::ALGORITHM => Ok(Model::Rfwr(envelope::from_binary(v, rest, file_len)?)),
+            Lwr::ALGORITHM => Ok(Model::Lwr(envelope::from_binary(v, rest, file_len)?)),
+            Lwpls::ALGORITHM => Ok(Model::Lwpls(envelope::from_binary(v, rest, file_len)?)),
             other => Err(unknown_algorithm(other)),
         }
     }
@@ -271,7 +272,7 @@ impl ModelFile {
             }
             FileKind::Binary => {
                 let head = envelope::binary_head(bytes)?;
-                let model = Model::from_binary(&head.algorithm, head.rest, bytes.len())?;
+                let model = Model::from_binary(&head, bytes.len())?;
                 ModelFile { meta: head.meta, model }
             }
             FileKind::LwprCBinary => lwpr_c::import(&LwprCModel::from_binary(bytes)?, bytes.len())?,

@@ -75,6 +75,7 @@ fn check_field(what: &str, f: &Field, model: &Rfwr) -> Result<()> {
     non_negative_scalar(&format!("{what}.w_sum"), f.w_sum)?;
     vector(&format!("{what}.e_out"), &f.e_out, m)?;
     non_negative(&format!("{what}.e_out"), &f.e_out)?;
+    non_negative_scalar(&format!("{what}.e_fit"), f.e_fit)?;
     vector(&format!("{what}.h"), &f.h, n1 * m)?;
     vector(&format!("{what}.r"), &f.r, n1 * n1)?;
     vector(&format!("{what}.alpha"), &f.alpha, len)?;
@@ -168,6 +169,7 @@ mod tests {
                 Box::new(|m| m.fields[0].n_data = f64::INFINITY),
                 Box::new(|m| m.fields[0].w_sum = -1.0),
                 Box::new(|m| m.fields[0].e_out.push(0.0)),
+                Box::new(|m| m.fields[0].e_fit = -1.0),
                 Box::new(|m| m.fields[0].h.clear()),
                 Box::new(|m| m.fields[0].r[0] = f64::NAN),
                 Box::new(|m| m.fields[0].alpha[0] = -1.0),

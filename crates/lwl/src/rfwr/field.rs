@@ -33,6 +33,11 @@ pub struct Field {
     pub w_sum: f64,
     /// Trace `E` split by output (`E = Σ_j e_out[j]`).
     pub e_out: Vec<f64>,
+    /// Trace of `w ẽᵀẽ`, the errors after the update (`ẽ = (1-h) e_cv`), kept like `E`;
+    /// `e_fit / E` measures how young the field's statistics are (transient damping).
+    /// Absent in files of format version 2 and earlier, which then read 0.
+    #[serde(default)]
+    pub e_fit: f64,
     /// Trace `H`, `n1 × m`.
     pub h: Vec<f64>,
     /// Trace `R`, `n1 × n1`.
@@ -82,6 +87,7 @@ impl Field {
             traces_on: false,
             w_sum: 0.0,
             e_out: vec![0.0; n_out],
+            e_fit: 0.0,
             h: vec![0.0; n1 * n_out],
             r: vec![0.0; n1 * n1],
             alpha: vec![alpha; len],
@@ -110,6 +116,7 @@ impl Field {
         self.traces_on = false;
         self.w_sum = 0.0;
         self.e_out.fill(0.0);
+        self.e_fit = 0.0;
         self.h.fill(0.0);
         self.r.fill(0.0);
         self.alpha.fill(alpha);
@@ -132,6 +139,15 @@ impl Field {
     /// Trace `E`.
     pub fn e_sum(&self) -> f64 {
         self.e_out.iter().sum()
+    }
+
+    /// The transient damping factor `(e_fit / E)⁴ ∈ [0, 1]`: the ratio of the errors after
+    /// the update to those before it, `(1-h)²` averaged over the traces, is small while
+    /// the field's leverages are large (a young field fits its few samples almost exactly)
+    /// and tends to 1 as it matures. 1 while `E` is zero or not finite.
+    pub fn transient(&self) -> f64 {
+        let e = self.e_sum();
+        if e > 0.0 && e.is_finite() { (self.e_fit / e).powi(4).clamp(0.0, 1.0) } else { 1.0 }
     }
 
     /// Bias-adjusted weighted mean squared error (eq. 19); `None` before the traces start.
@@ -248,12 +264,15 @@ impl Field {
         true
     }
 
-    /// The traces of eq. 16 after an RLS step: `W ← λW + w`, `E ← λE + w e_cvᵀe_cv`.
-    pub(crate) fn update_w_e(&mut self, w: f64, lambda: f64, e_cv: &[f64]) {
+    /// The traces of eq. 16 after an RLS step: `W ← λW + w`, `E ← λE + w e_cvᵀe_cv`, and
+    /// beside them `e_fit ← λ e_fit + w (1-h)² e_cvᵀe_cv`.
+    pub(crate) fn update_w_e(&mut self, w: f64, lambda: f64, e_cv: &[f64], info: StepInfo) {
         self.w_sum = lambda * self.w_sum + w;
         for (e, v) in self.e_out.iter_mut().zip(e_cv) {
             *e = lambda * *e + w * v * v;
         }
+        let keep = 1.0 - info.h;
+        self.e_fit = lambda * self.e_fit + w * keep * keep * info.e2;
     }
 
     /// The traces of eq. 16: `H ← λH + w x̃ e_cvᵀ/(1-h)`, `R ← λR + w² e_cvᵀe_cv x̃x̃ᵀ/(1-h)`.

@@ -131,18 +131,20 @@ fn for_learned(n: usize, diagonal: bool, mut f: impl FnMut(usize, usize)) {
     }
 }
 
-/// Applies one step to `M`: plain gradient descent (eq. 13) or IDBD (eqs. 25-26).
+/// Applies one step to `M`: plain gradient descent (eq. 13) or IDBD (eqs. 25-26), on the
+/// derivatives scaled by `damping` (the transient damping factor, 1 without it: the step
+/// is taken on `damping · J`, so IDBD sees `damping` times both derivatives).
 ///
 /// Safeguard (from the LWPR reference behaviour; the paper has none): an element whose
 /// step would exceed `0.1·max|M|` is not moved and its learning rate is halved. IDBD's
 /// change of a log learning rate is clipped to ±0.1 per step.
-pub(crate) fn step_metric(field: &mut Field, gs: &GradScratch, meta: Option<f64>) {
+pub(crate) fn step_metric(field: &mut Field, gs: &GradScratch, meta: Option<f64>, damping: f64) {
     let limit = 0.1 * field.metric.max_abs_m();
     let Field { metric, alpha, meta_b, meta_h, .. } = field;
     let (n, diagonal) = (metric.n(), metric.is_diagonal());
     let m = metric.m_mut();
     for_learned(n, diagonal, |idx, _| {
-        let g = gs.grad[idx];
+        let g = damping * gs.grad[idx];
         if !g.is_finite() {
             return;
         }
@@ -166,7 +168,8 @@ pub(crate) fn step_metric(field: &mut Field, gs: &GradScratch, meta: Option<f64>
                 }
                 alpha[idx] = a;
                 m[idx] -= step;
-                let g2 = if gs.grad2[idx].is_finite() { gs.grad2[idx] } else { 0.0 };
+                let g2 = damping * gs.grad2[idx];
+                let g2 = if g2.is_finite() { g2 } else { 0.0 };
                 let keep = (1.0 - a * g2).max(0.0);
                 meta_h[idx] = meta_h[idx] * keep - step;
             }

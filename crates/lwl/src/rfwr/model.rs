@@ -653,7 +653,7 @@ fn update_field(
         field.traces_on = true;
     }
     if field.traces_on {
-        field.update_w_e(w, lambda, &s.e_cv);
+        field.update_w_e(w, lambda, &s.e_cv, info);
         if p.update_d && field.w_sum >= min_samples {
             let keep = 1.0 - info.h;
             for (r, e) in s.resid.iter_mut().zip(&s.e_cv) {
@@ -662,7 +662,8 @@ fn update_field(
             let sample = Sample { dx: &s.dx, q, w, u: &s.u, resid: &s.resid, info };
             metric_gradient(field, p.kernel, p.penalty, &sample, p.meta, &mut s.grad);
             s.m_old.copy_from_slice(field.metric.m());
-            step_metric(field, &s.grad, p.meta.then_some(p.meta_rate));
+            let damping = if p.transient_damping { field.transient() } else { 1.0 };
+            step_metric(field, &s.grad, p.meta.then_some(p.meta_rate), damping);
             if field.metric.log_det() < min_log_det {
                 // Growth guard: the step would make det D smaller than det D_def / max_growth.
                 field.metric.m_mut().copy_from_slice(&s.m_old);

@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 /// | `outlier_phi` | 2.576 | `φ` of the wMSE outlier test |
 /// | `min_samples` | 0 | effective samples before the traces start, and trace weight `W` before `M` moves (0: `n+1`) |
 /// | `max_growth` | 10 | growth guard: a step of `M` that would make `det D < det D_def / max_growth` is undone |
+/// | `transient_damping` | true | scale each step of `M` by `(e_fit/E)⁴ ≤ 1` while the field's statistics are young |
 /// | `kernel` | gaussian | `gaussian` or `bisquare` |
 /// | `cutoff` | 0.001 | activations at or below this neither learn nor predict |
 /// | `norm_in`, `norm_out` | 1 | input / output divisors (one value or one per dimension) |
@@ -84,6 +85,11 @@ pub struct RfwrParams {
     pub min_samples: f64,
     /// Largest allowed `det(D_def)/det(D)` (growth guard; infinity disables it).
     pub max_growth: f64,
+    /// Transient damping of the metric steps ([`crate::rfwr::Field::transient`]). Absent in
+    /// files of format version 2 and earlier, which then read `false`: such a model goes on
+    /// learning as the build that wrote it did.
+    #[serde(default)]
+    pub transient_damping: bool,
     /// Kernel.
     pub kernel: Kernel,
     /// Activation cutoff.
@@ -116,6 +122,7 @@ const KEYS: &[&str] = &[
     "outlier_phi",
     "min_samples",
     "max_growth",
+    "transient_damping",
     "kernel",
     "cutoff",
     "norm_in",
@@ -154,6 +161,7 @@ impl RfwrParams {
             outlier_phi: 2.576,
             min_samples: 0.0,
             max_growth: 10.0,
+            transient_damping: true,
             kernel: Kernel::Gaussian,
             cutoff: 0.001,
             norm_in: vec![1.0],
@@ -227,6 +235,8 @@ impl RfwrParams {
         min_samples: f64,
         /// Largest allowed `det(D_def)/det(D)`.
         max_growth: f64,
+        /// Transient damping of the metric steps.
+        transient_damping: bool,
         /// Kernel.
         kernel: Kernel,
         /// Activation cutoff.
@@ -391,6 +401,7 @@ impl ParamText for RfwrParams {
             "outlier_phi" => self.outlier_phi = f64_value(key, value)?,
             "min_samples" => self.min_samples = f64_value(key, value)?,
             "max_growth" => self.max_growth = f64_value(key, value)?,
+            "transient_damping" => self.transient_damping = bool_value(key, value)?,
             "kernel" => {
                 self.kernel = Kernel::parse(value).ok_or_else(|| {
                     Error::invalid_param(key, value, "expected gaussian or bisquare")

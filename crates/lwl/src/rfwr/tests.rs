@@ -309,7 +309,7 @@ fn warm_field(
         let w = Kernel::Gaussian.weight(f.metric.quad(&b.xt[..n]));
         let info =
             f.rls(&b.xt, &y[i * m..(i + 1) * m], w, lambda, &mut b.e, &mut b.px, &mut b.u).unwrap();
-        f.update_w_e(w, lambda, &b.e);
+        f.update_w_e(w, lambda, &b.e, info);
         f.update_h_r(w, lambda, &b.xt, &b.e, info);
     }
     (f, x[warm * n..].to_vec(), y[warm * m..].to_vec())
@@ -333,7 +333,7 @@ fn sample_derivatives(
     let q = f.metric.quad(&b.xt[..n]);
     let w = kernel.weight(q);
     let info = f.rls(&b.xt, y, w, 0.995, &mut b.e, &mut b.px, &mut b.u).unwrap();
-    f.update_w_e(w, 0.995, &b.e);
+    f.update_w_e(w, 0.995, &b.e, info);
     for j in 0..m {
         b.resid[j] = (1.0 - info.h) * b.e[j];
     }
@@ -410,7 +410,7 @@ fn weight_sensitivity_derivative_matches_finite_differences() {
         let mut b = buffers(n, 2);
         f.tilde(&x, &mut b.xt);
         let info = f.rls(&b.xt, &y, w, 0.995, &mut b.e, &mut b.px, &mut b.u).unwrap();
-        f.update_w_e(w, 0.995, &b.e);
+        f.update_w_e(w, 0.995, &b.e, info);
         for j in 0..2 {
             b.resid[j] = (1.0 - info.h) * b.e[j];
         }
@@ -465,7 +465,7 @@ fn incremental_gradient_points_where_the_batch_gradient_points() {
             continue;
         }
         let info = f.rls(&b.xt, &y[i..i + 1], w, lambda, &mut b.e, &mut b.px, &mut b.u).unwrap();
-        f.update_w_e(w, lambda, &b.e);
+        f.update_w_e(w, lambda, &b.e, info);
         if i < 2000 {
             continue;
         }
@@ -492,15 +492,81 @@ fn idbd_raises_the_rate_of_a_consistent_gradient_and_lowers_an_alternating_one()
     gs.grad2[0] = 0.0;
     let b0 = f.meta_b[0];
     for _ in 0..20 {
-        step_metric(&mut f, &gs, Some(1.0));
+        step_metric(&mut f, &gs, Some(1.0), 1.0);
     }
     assert!(f.meta_b[0] > b0 && f.metric.m()[0] < 2.0);
     let b1 = f.meta_b[0];
     for k in 0..20 {
         gs.grad[0] = if k % 2 == 0 { 0.1 } else { -0.1 };
-        step_metric(&mut f, &gs, Some(1.0));
+        step_metric(&mut f, &gs, Some(1.0), 1.0);
     }
     assert!(f.meta_b[0] < b1);
+}
+
+#[test]
+fn transient_damping_is_small_while_young_and_tends_to_one() {
+    // `e_fit / E` is the traces' average of `(1-h)²`: the leverage `h` of a field that has
+    // seen a handful of samples is large, so its steps are damped; it fades as data come.
+    let metric = Metric::scaled_identity(2, 4.0, false).unwrap();
+    let at = |warm| warm_field(2, 1, metric.clone(), warm, 3).0;
+    let (young, mature) = (at(6), at(3000));
+    for f in [&young, &mature] {
+        assert!(f.e_fit > 0.0 && f.e_fit <= f.e_sum(), "{} vs {}", f.e_fit, f.e_sum());
+    }
+    assert!(young.transient() < 0.1, "{}", young.transient());
+    // Mature, with λ = 0.995 (memory 1/(1-λ) = 200 samples): the leverages of a least
+    // squares fit sum to its n+1 = 3 parameters, so (1-h)² averages about (1 - 3/200)² and
+    // the damping is about (1 - 3/200)⁸ = 0.886.
+    let expected = (1.0f64 - 3.0 / 200.0).powi(8);
+    assert!((mature.transient() - expected).abs() < 0.02, "{} vs {expected}", mature.transient());
+    // Without traces (E = 0) nothing is damped.
+    let fresh = Field::new(&[0.0, 0.0], metric.clone(), &[0.01; 3], 1, 1.0, 1.0);
+    assert_eq!(fresh.transient(), 1.0);
+}
+
+#[test]
+fn a_damped_step_is_the_damping_times_the_step() {
+    for meta in [None, Some(10.0)] {
+        let mut f = Field::new(&[0.0, 0.0], random_upper(2, 5), &[0.01; 3], 1, 1.0, 0.01);
+        let mut gs = GradScratch::new(2, 4);
+        gs.grad.copy_from_slice(&[0.3, -0.2, 0.0, 0.1]);
+        gs.grad2.copy_from_slice(&[0.5, 0.2, 0.0, 0.4]);
+        let m0 = f.metric.m().to_vec();
+        let (mut full, mut damped) = (f.clone(), f.clone());
+        step_metric(&mut full, &gs, meta, 1.0);
+        step_metric(&mut damped, &gs, meta, 0.25);
+        let mut scaled = gs.clone();
+        scaled.grad.iter_mut().chain(scaled.grad2.iter_mut()).for_each(|g| *g *= 0.25);
+        step_metric(&mut f, &scaled, meta, 1.0);
+        assert_eq!(damped, f, "damping is the derivatives scaled ({meta:?})");
+        for i in [0, 1, 3] {
+            let (a, b) = (full.metric.m()[i] - m0[i], damped.metric.m()[i] - m0[i]);
+            assert!(a != 0.0, "entry {i} moved");
+            if meta.is_none() {
+                assert!((b - 0.25 * a).abs() <= 1e-12 * a.abs(), "entry {i}: {b} vs {a}");
+            }
+        }
+    }
+}
+
+#[test]
+fn transient_damping_changes_learning_and_can_be_switched_off() {
+    let (x, y) = data(2, 1, 300, 21);
+    let run = |damping: bool| {
+        let mut model = RfwrParams::new(2, 1).transient_damping(damping).build().unwrap();
+        let mut yp = [0.0];
+        for _ in 0..3 {
+            for i in 0..300 {
+                model.update(&x[2 * i..2 * i + 2], &y[i..i + 1], &mut yp).unwrap();
+            }
+        }
+        model
+    };
+    let (on, off) = (run(true), run(false));
+    assert!(RfwrParams::new(2, 1).transient_damping);
+    assert_ne!(on.fields(), off.fields());
+    // The trace is kept either way (so the switch can be flipped on a trained model).
+    assert!(off.fields().iter().any(|f| f.e_fit > 0.0));
 }
 
 #[test]
@@ -692,7 +758,7 @@ fn parameters_are_validated_in_one_place() {
     for key in p.keys() {
         let value = match *key {
             "kernel" => "gaussian",
-            "diag_only" | "meta" | "update_d" | "update_ridge" => "false",
+            "diag_only" | "meta" | "update_d" | "update_ridge" | "transient_damping" => "false",
             "seed" => "3",
             _ => "0.5",
         };
@@ -889,7 +955,7 @@ fn ridge_stream(rows: usize, seed: u64, skip: usize) -> (Field, Vec<f64>, Vec<f6
         let w = Kernel::Gaussian.weight(f.metric.quad(&b.xt[..2]));
         let info = f.rls(&b.xt, &y[i..i + 1], w, 1.0, &mut b.e, &mut b.px, &mut b.u).unwrap();
         if i >= skip {
-            f.update_w_e(w, 1.0, &b.e);
+            f.update_w_e(w, 1.0, &b.e, info);
             f.update_h_r(w, 1.0, &b.xt, &b.e, info);
         }
     }
