@@ -3,6 +3,7 @@
 mod algos;
 mod bench_realtime;
 mod convert;
+mod dataset;
 mod demo;
 mod eval;
 mod exp_lwpr;
@@ -33,6 +34,8 @@ struct Cli {
 enum Command {
     /// Train and test a learner on a benchmark or on CSV files; print the figures.
     Eval(Box<eval::EvalArgs>),
+    /// Write a built-in benchmark's training and test sets as CSV files.
+    Dataset(dataset::DatasetArgs),
     /// Train LWPR on cross2d, print its learning curve and plot it.
     Demo(demo::DemoArgs),
     /// Learn a model from a CSV file and save it (.lwl or .json).
@@ -59,6 +62,7 @@ fn main() {
     let result = match cli.command {
         Command::Eval(args) => eval::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Dataset(args) => dataset::run(&args),
         Command::Experiment(args) => experiment::run(&args),
         Command::Fit(args) => fit::run(&args),
         Command::Update(args) => update::run(&args),

@@ -501,3 +501,70 @@ fn rfwr_lwr_and_lwpls_fit_predict_update_and_inspect() {
         assert!(text.contains(&format!("{algo} model")), "{text}");
     }
 }
+
+/// `nmse` and `n_rfs` of an `lwl eval --json` run.
+fn eval_figures(args: &[&str]) -> (serde_json::Value, serde_json::Value) {
+    let out = ok(&[&["eval", "--json"], args].concat());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    (v["nmse"].clone(), v["n_rfs"].clone())
+}
+
+#[test]
+fn dataset_files_are_the_data_eval_learns_from() {
+    let d = dir();
+    let p = |n: &str| d.path().join(n);
+    // cross10d with irrelevant inputs: the rotation, the noise inputs and their order of
+    // drawing (test set first) all have to match for the figures to agree to the bit.
+    for (name, algo, epochs, extra) in
+        [("cross2d", "rfwr", "3", "0"), ("cross10d", "lwpr", "2", "2")]
+    {
+        let (tr, te) = (p(&format!("{name}_train.csv")), p(&format!("{name}_test.csv")));
+        let common = ["--points", "120", "--seed", "7"];
+        ok(&[
+            &["dataset", "--dataset", name, "--irrelevant", extra],
+            &common[..],
+            &["--train-out", s(&tr), "--test-out", s(&te)],
+        ]
+        .concat());
+        let (head, rows) = read_csv(&tr);
+        let n_in = if name == "cross2d" { 2 } else { 10 } + extra.parse::<usize>().unwrap();
+        assert_eq!(head.len(), n_in + 1);
+        assert_eq!((head[0].as_str(), head[n_in].as_str()), ("x1", "y"));
+        assert_eq!(rows.len(), 120);
+        assert_eq!(read_csv(&te).1.len(), 1681);
+        let built_in = eval_figures(
+            &[
+                &["--algo", algo, "--dataset", name, "--epochs", epochs, "--irrelevant", extra],
+                &common[..],
+            ]
+            .concat(),
+        );
+        let from_files = eval_figures(&[
+            "--algo",
+            algo,
+            "--train",
+            s(&tr),
+            "--test",
+            s(&te),
+            "--targets",
+            "y",
+            "--epochs",
+            epochs,
+            "--seed",
+            "7",
+        ]);
+        assert_eq!(built_in, from_files, "{name}");
+        assert!(built_in.0[0].as_f64().unwrap() < 1.0, "{name} learned nothing");
+    }
+    let err = fails(&[
+        "dataset",
+        "--dataset",
+        "cross3d",
+        "--train-out",
+        s(&p("a.csv")),
+        "--test-out",
+        s(&p("b.csv")),
+    ]);
+    assert!(err.contains("unknown dataset `cross3d`"), "{err}");
+    assert!(!p("a.csv").exists() && !p("b.csv").exists());
+}
