@@ -4,7 +4,9 @@ use crate::algos::{self, Spec};
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use lwl::Learner;
-use lwl::datasets::{CROSS_IRRELEVANT_SD, CrossBenchmark, CrossDim, Dataset};
+use lwl::datasets::{
+    CROSS_IRRELEVANT_SD, CrossBenchmark, CrossData, CrossDim, Dataset, irrelevant_input_rng,
+};
 use lwl::norm::column_std;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -229,49 +231,12 @@ impl Problem {
     }
 }
 
-/// The generator of the `--irrelevant` noise inputs for seed `seed`.
-fn irrelevant_rng(seed: u64) -> Pcg64 {
-    Pcg64::seed_from_u64(seed ^ 0x1E1E_0000)
-}
-
-/// A built-in cross benchmark instance with its irrelevant-input noise: the one source of
-/// the data `lwl eval --dataset` learns from and `lwl dataset` writes out. Draw the test
-/// set first, then the fixed training set, as `eval` does (both consume the noise stream).
-pub struct CrossData {
-    pub bench: CrossBenchmark,
-    irrelevant: usize,
-    noise_rng: Pcg64,
-}
-
-impl CrossData {
-    pub fn new(name: &str, seed: u64, irrelevant: usize) -> Result<CrossData> {
-        let dim = CrossDim::parse(name).with_context(|| {
-            format!("unknown dataset `{name}` (known: cross2d, cross10d, cross20d)")
-        })?;
-        Ok(CrossData {
-            bench: CrossBenchmark::new(dim, seed),
-            irrelevant,
-            noise_rng: irrelevant_rng(seed),
-        })
-    }
-
-    /// The test set (the noiseless grid), with the irrelevant inputs appended.
-    pub fn test(&mut self) -> Dataset {
-        self.bench.test().with_noise_inputs(
-            self.irrelevant,
-            CROSS_IRRELEVANT_SD,
-            &mut self.noise_rng,
-        )
-    }
-
-    /// A fixed training set of `points` samples, with the irrelevant inputs appended.
-    pub fn fixed(&mut self, points: usize) -> Dataset {
-        self.bench.training(points).with_noise_inputs(
-            self.irrelevant,
-            CROSS_IRRELEVANT_SD,
-            &mut self.noise_rng,
-        )
-    }
+/// The built-in cross benchmark `name` (`cross2d`, `cross10d`, `cross20d`) for `seed`.
+pub fn cross_data(name: &str, seed: u64, irrelevant: usize) -> Result<CrossData> {
+    let dim = CrossDim::parse(name).with_context(|| {
+        format!("unknown dataset `{name}` (known: cross2d, cross10d, cross20d)")
+    })?;
+    Ok(CrossData::new(dim, seed, irrelevant))
 }
 
 /// Builds the problem the arguments describe.
@@ -280,12 +245,12 @@ pub fn problem(args: &EvalArgs) -> Result<Problem> {
         if args.train.is_some() || args.test.is_some() {
             bail!("give either --dataset or --train/--test, not both");
         }
-        let mut cross = CrossData::new(name, args.seed, args.irrelevant)?;
+        let mut cross = cross_data(name, args.seed, args.irrelevant)?;
         let test = cross.test();
         let train = match (args.stream, args.points) {
             (Some(_), Some(_)) => bail!("give either --stream or --points"),
             (Some(count), None) => TrainSource::Stream {
-                bench: Box::new(cross.bench),
+                bench: Box::new(cross.into_bench()),
                 count,
                 irrelevant: args.irrelevant,
                 checkpoints: args.checkpoints.max(1),
@@ -307,7 +272,7 @@ pub fn problem(args: &EvalArgs) -> Result<Problem> {
     if args.targets.is_empty() {
         bail!("--targets is required with CSV files");
     }
-    let mut noise_rng = irrelevant_rng(args.seed);
+    let mut noise_rng = irrelevant_input_rng(args.seed);
     let train_t = lwl::Table::from_csv_path(train_path)?;
     let test_t = lwl::Table::from_csv_path(test_path)?;
     let inputs: Vec<String> = if args.inputs.is_empty() {

@@ -4,6 +4,7 @@
 //! format live only in `lwl`.
 
 pub mod arrays;
+pub mod datasets;
 pub mod errors;
 pub mod files;
 pub mod learner;
@@ -24,6 +25,7 @@ fn lwl_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<memory::LWPLS>()?;
     m.add_function(wrap_pyfunction!(lwpr::import_lwpr_c, m)?)?;
     m.add_function(wrap_pyfunction!(files::load, m)?)?;
+    m.add_function(wrap_pyfunction!(datasets::cross_data, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

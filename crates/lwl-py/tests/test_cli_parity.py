@@ -85,3 +85,39 @@ def test_same_figures_as_lwl_eval(tmp_path, params):
     assert report["n_rfs"] == m.n_fields
     assert report["mean_projections"] == pytest.approx(m.mean_projections, rel=1e-15)
     np.testing.assert_allclose(report["nmse"], nmse(pred, y[n_train:]), rtol=1e-12)
+
+
+def read_csv(path):
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+@pytest.mark.parametrize("name,irrelevant", [("cross2d", 0), ("cross10d", 2), ("cross20d", 1)])
+def test_cross_data_is_what_lwl_dataset_writes(tmp_path, name, irrelevant):
+    x, y, xt, yt = lwl.cross_data(name, points=64, seed=5, irrelevant=irrelevant)
+    n_in = {"cross2d": 2, "cross10d": 10, "cross20d": 20}[name] + irrelevant
+    assert x.shape == (64, n_in) and y.shape == (64,)
+    assert xt.shape == (1681, n_in) and yt.shape == (1681,)
+    # The test targets are the noiseless function on the grid (independent formula), the
+    # training targets carry the benchmark's noise of standard deviation 0.1.
+    g = -1 + 0.05 * np.arange(41)
+    grid = np.array([[a, b] for a in g for b in g])
+    np.testing.assert_allclose(yt, cross(grid), rtol=0, atol=1e-15)
+    if name == "cross2d":
+        np.testing.assert_array_equal(xt[:, :2], grid)
+        assert 0.05 < np.std(y - cross(x)) < 0.15
+    tr, te = tmp_path / "train.csv", tmp_path / "test.csv"
+    subprocess.run([lwl_binary(), "dataset", "--dataset", name, "--points", "64", "--seed", "5",
+                    "--irrelevant", str(irrelevant), "--train-out", str(tr),
+                    "--test-out", str(te)], check=True)
+    for (xa, ya), path in (((x, y), tr), ((xt, yt), te)):
+        header, rows = read_csv(path)
+        assert header == [f"x{i + 1}" for i in range(n_in)] + ["y"]
+        np.testing.assert_array_equal(rows[:, :-1], xa)  # bit for bit: CSV text round-trips
+        np.testing.assert_array_equal(rows[:, -1], ya)
+
+
+def test_cross_data_refuses_unknown_names():
+    with pytest.raises(ValueError, match="unknown dataset `cross3d`"):
+        lwl.cross_data("cross3d")

@@ -66,6 +66,65 @@ impl Dataset {
     }
 }
 
+/// The generator of the irrelevant `N(0, 0.05²)` inputs that `lwl eval --irrelevant K`
+/// appends for seed `seed` (to the test set first, then to the training set).
+pub fn irrelevant_input_rng(seed: u64) -> Pcg64 {
+    Pcg64::seed_from_u64(seed ^ 0x1E1E_0000)
+}
+
+/// A cross benchmark instance with `irrelevant` extra noise inputs: the one source of the
+/// data `lwl eval --dataset` learns from, `lwl dataset` writes and the Python
+/// `lwl.cross_data` returns. Draw the test set before the fixed training set, as they do
+/// (both consume the irrelevant-input stream).
+///
+/// ```
+/// use lwl::datasets::{CrossData, CrossDim};
+/// let mut d = CrossData::new(CrossDim::D2, 1, 3);
+/// let test = d.test();
+/// let train = d.fixed(500);
+/// assert_eq!((train.n_in, test.len(), train.len()), (5, 1681, 500));
+/// ```
+#[derive(Debug, Clone)]
+pub struct CrossData {
+    bench: CrossBenchmark,
+    irrelevant: usize,
+    noise_rng: Pcg64,
+}
+
+impl CrossData {
+    /// The instance of `dim` for `seed`.
+    pub fn new(dim: CrossDim, seed: u64, irrelevant: usize) -> CrossData {
+        CrossData {
+            bench: CrossBenchmark::new(dim, seed),
+            irrelevant,
+            noise_rng: irrelevant_input_rng(seed),
+        }
+    }
+
+    /// The benchmark, for drawing a stream of fresh training points after the test set.
+    pub fn into_bench(self) -> CrossBenchmark {
+        self.bench
+    }
+
+    /// The test set (the noiseless grid) with the irrelevant inputs appended.
+    pub fn test(&mut self) -> Dataset {
+        self.bench.test().with_noise_inputs(
+            self.irrelevant,
+            CROSS_IRRELEVANT_SD,
+            &mut self.noise_rng,
+        )
+    }
+
+    /// A fixed training set of `points` samples with the irrelevant inputs appended.
+    pub fn fixed(&mut self, points: usize) -> Dataset {
+        self.bench.training(points).with_noise_inputs(
+            self.irrelevant,
+            CROSS_IRRELEVANT_SD,
+            &mut self.noise_rng,
+        )
+    }
+}
+
 /// The cross function `max(exp(-10 x1²), exp(-50 x2²), 1.25 exp(-5 (x1² + x2²)))`.
 ///
 /// ```

@@ -1,4 +1,4 @@
 from ._lwl import LWPLS as LWPLS, LWPR as LWPR, LWR as LWR, RFWR as RFWR, __version__ as __version__
-from ._lwl import import_lwpr_c as import_lwpr_c, load as load
+from ._lwl import cross_data as cross_data, import_lwpr_c as import_lwpr_c, load as load
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c", "load"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "cross_data", "import_lwpr_c", "load"]

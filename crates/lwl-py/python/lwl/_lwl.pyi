@@ -7,7 +7,7 @@ from typing import Any, Literal, Sequence, Union, final, overload
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "import_lwpr_c", "load"]
+__all__ = ["LWPLS", "LWPR", "LWR", "RFWR", "__version__", "cross_data", "import_lwpr_c", "load"]
 
 __version__: str
 
@@ -345,3 +345,15 @@ def import_lwpr_c(path: _Path) -> LWPR:
 
 def load(path: _Path) -> Union[LWPR, RFWR, LWR, LWPLS]:
     """Reads any model file lwl reads and returns the class it holds."""
+
+def cross_data(
+    name: Literal["cross2d", "cross10d", "cross20d"],
+    points: int = 500,
+    seed: int = 1,
+    irrelevant: int = 0,
+) -> tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]
+]:
+    """The cross benchmark as ``(x_train, y_train, x_test, y_test)``: exactly the data
+    ``lwl eval --dataset NAME --points N --seed S --irrelevant K`` learns from and is scored on
+    (a fixed training set of ``points`` noisy samples, the noiseless 41 x 41 test grid)."""
