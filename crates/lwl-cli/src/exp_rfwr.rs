@@ -32,6 +32,16 @@ pub(crate) fn paper_params(
     Ok(params)
 }
 
+/// The `--set` overrides of a run, for its header (`""` without any), so a printed table
+/// never names a setting the run did not use.
+pub(crate) fn overrides(args: &ExperimentArgs) -> String {
+    if args.sets.is_empty() {
+        return String::new();
+    }
+    let sets: Vec<String> = args.sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    format!("; overridden by --set {}", sets.join(" "))
+}
+
 pub(crate) fn nmse(model: &Rfwr, test: &Dataset) -> Result<f64> {
     let mut pred = vec![0.0; test.len()];
     for (i, p) in pred.iter_mut().enumerate() {
@@ -94,8 +104,9 @@ pub fn cross(args: &ExperimentArgs) -> Result<Output> {
     writeln!(
         text,
         "rfwr-cross: 500 noisy points of the cross function, {epochs} epochs, D_def = 25 I, \
-         gamma = 1e-7, w_gen 0.1, w_prune 0.9 (seed {})",
-        args.seed
+         gamma = 1e-7, w_gen 0.1, w_prune 0.9 (seed {}){}",
+        args.seed,
+        overrides(args)
     )?;
     writeln!(text, "paper: nMSE 0.02 after 50 epochs; 16 fields after 1 epoch, 48 after 50")?;
     writeln!(text, "{:>8} {:>10} {:>8}", "epoch", "nMSE", "fields")?;
@@ -358,9 +369,10 @@ pub(crate) fn irrelevant_with(
     writeln!(
         text,
         "{name}: cross function + 3 irrelevant inputs, noise N(0, 0.0025), ridge \
-         initialised at 0.25, ridge_rate {IRRELEVANT_RIDGE_RATE} unless --set; {protocol}; \
-         {epochs} epochs (paper: 1000), {trials} trials (seeds {}..)",
-        args.seed
+         initialised at 0.25, ridge_rate {IRRELEVANT_RIDGE_RATE}; {protocol}; \
+         {epochs} epochs (paper: 1000), {trials} trials (seeds {}..){}",
+        args.seed,
+        overrides(args)
     )?;
     writeln!(text, "{:>44} {:>10} {:>10}", "", "mean", "sd")?;
     writeln!(text, "{:>44} {:>10.4} {:>10.4}", "Test1 nMSE (beta_0..beta_2 only)", t1m, t1s)?;
@@ -545,8 +557,9 @@ pub fn shift(args: &ExperimentArgs) -> Result<Output> {
         text,
         "rfwr-shift: {points} points on each of T1 = x1 in (-1,-0.2), T2 = (-0.4,0.4), \
          T3 = (0.2,1), in turn; {trials} trials (seeds {}..); tau_lambda {SHIFT_TAU_LAMBDA}, \
-         max_growth {SHIFT_MAX_GROWTH} unless --set",
-        args.seed
+         max_growth {SHIFT_MAX_GROWTH}{}",
+        args.seed,
+        overrides(args)
     )?;
     writeln!(
         text,
@@ -705,14 +718,22 @@ mod tests {
 
     #[test]
     fn shift_uses_its_documented_settings_and_reports_consistent_ratios() {
-        let out = shift(&shift_args(&[])).unwrap().json;
+        let run = shift(&shift_args(&[])).unwrap();
+        let out = run.json;
         // The experiment's settings are exactly tau_lambda 0.999 and max_growth 1 ...
         let explicit =
             shift(&shift_args(&[("tau_lambda", "0.999"), ("max_growth", "1")])).unwrap().json;
         assert_eq!(out, explicit);
-        // ... and --set overrides them.
+        // ... and --set overrides them, which the table's header then says.
         let library =
-            shift(&shift_args(&[("tau_lambda", "0.9999"), ("max_growth", "10")])).unwrap().json;
+            shift(&shift_args(&[("tau_lambda", "0.9999"), ("max_growth", "10")])).unwrap();
+        assert!(!run.text.contains("overridden"), "{}", run.text);
+        let header = library.text.lines().next().unwrap();
+        assert!(
+            header.ends_with("; overridden by --set tau_lambda=0.9999 max_growth=10"),
+            "{header}"
+        );
+        let library = library.json;
         assert_ne!(out["trials_detail"], library["trials_detail"]);
         let trials = out["trials_detail"].as_array().unwrap();
         assert_eq!(trials.len(), 2);

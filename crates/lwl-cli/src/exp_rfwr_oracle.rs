@@ -8,7 +8,7 @@
 //! `--set oracle_local=true` keeps each field in the basin of its trained metric,
 //! `--set oracle_step=S` sets the grid step in `ln D_ii` (default 0.25).
 
-use crate::exp_rfwr::{irrelevant_with, nmse, paper_params, train_epochs};
+use crate::exp_rfwr::{irrelevant_with, nmse, overrides, paper_params, train_epochs};
 use crate::experiment::{ExperimentArgs, Output, mean_sd};
 use anyhow::{Result, bail};
 use lwl::datasets::{CrossBenchmark, CrossDim};
@@ -65,9 +65,10 @@ pub fn cross(args: &ExperimentArgs) -> Result<Output> {
         text,
         "rfwr-cross-oracle: rfwr-cross (gamma 1e-7, {epochs} epochs), then every field's metric \
          minimises eq. 12 in batch on the 500 training points (diagonal D{}), beta refitted; \
-         {trials} trials (seeds {}..)",
+         {trials} trials (seeds {}..){}",
         if opts.full { ", then full M" } else { "" },
-        args.seed
+        args.seed,
+        overrides(&args)
     )?;
     writeln!(
         text,

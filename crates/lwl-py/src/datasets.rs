@@ -6,8 +6,13 @@ use lwl::datasets::{CrossData, CrossDim, Dataset};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+/// A pair of numpy arrays.
+type Pair<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>);
+/// Two pairs, flattened: `(x_train, y_train, x_test, y_test)`.
+type Quad<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>);
+
 /// `(x, y)` of `data` as arrays of shape `(n, n_in)` and `(n,)`.
-fn arrays<'py>(py: Python<'py>, data: Dataset) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn arrays<'py>(py: Python<'py>, data: Dataset) -> PyResult<Pair<'py>> {
     let n = data.len();
     let x = to_numpy(py, data.x, &[n, data.n_in])?;
     let y = to_numpy(py, data.y, &[n])?;
@@ -25,7 +30,7 @@ pub fn cross_data<'py>(
     points: usize,
     seed: u64,
     irrelevant: usize,
-) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+) -> PyResult<Quad<'py>> {
     let dim = CrossDim::parse(name).ok_or_else(|| {
         PyValueError::new_err(format!(
             "unknown dataset `{name}` (known: cross2d, cross10d, cross20d)"
