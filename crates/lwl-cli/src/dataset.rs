@@ -1,9 +1,8 @@
 //! `lwl dataset`: writes a built-in benchmark instance as CSV files, exactly the data
 //! `lwl eval --dataset` trains and tests on, so other tools can be compared on it.
 
-use crate::eval::cross_data;
 use anyhow::Result;
-use lwl::datasets::Dataset;
+use lwl::datasets::{CrossData, Dataset};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -52,7 +51,7 @@ fn csv_text(data: &Dataset) -> Result<Vec<u8>> {
 
 /// `lwl dataset`.
 pub fn run(args: &DatasetArgs) -> Result<()> {
-    let mut cross = cross_data(&args.dataset, args.seed, args.irrelevant)?;
+    let mut cross = CrossData::named(&args.dataset, args.seed, args.irrelevant)?;
     let test = csv_text(&cross.test())?;
     let train = csv_text(&cross.fixed(args.points))?;
     lwl::io::write_atomically(&args.train_out, |f| f.write_all(&train))?;

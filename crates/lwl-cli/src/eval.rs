@@ -1,11 +1,11 @@
 //! `lwl eval`: the reproducible benchmark command.
 
 use crate::algos::{self, Spec};
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use lwl::Learner;
 use lwl::datasets::{
-    CROSS_IRRELEVANT_SD, CrossBenchmark, CrossData, CrossDim, Dataset, irrelevant_input_rng,
+    CROSS_IRRELEVANT_SD, CrossBenchmark, CrossData, Dataset, irrelevant_input_rng,
 };
 use lwl::norm::column_std;
 use rand::SeedableRng;
@@ -231,21 +231,13 @@ impl Problem {
     }
 }
 
-/// The built-in cross benchmark `name` (`cross2d`, `cross10d`, `cross20d`) for `seed`.
-pub fn cross_data(name: &str, seed: u64, irrelevant: usize) -> Result<CrossData> {
-    let dim = CrossDim::parse(name).with_context(|| {
-        format!("unknown dataset `{name}` (known: cross2d, cross10d, cross20d)")
-    })?;
-    Ok(CrossData::new(dim, seed, irrelevant))
-}
-
 /// Builds the problem the arguments describe.
 pub fn problem(args: &EvalArgs) -> Result<Problem> {
     if let Some(name) = &args.dataset {
         if args.train.is_some() || args.test.is_some() {
             bail!("give either --dataset or --train/--test, not both");
         }
-        let mut cross = cross_data(name, args.seed, args.irrelevant)?;
+        let mut cross = CrossData::named(name, args.seed, args.irrelevant)?;
         let test = cross.test();
         let train = match (args.stream, args.points) {
             (Some(_), Some(_)) => bail!("give either --stream or --points"),

@@ -2,8 +2,8 @@
 //! from and `lwl dataset` writes.
 
 use crate::arrays::to_numpy;
-use lwl::datasets::{CrossData, CrossDim, Dataset};
-use pyo3::exceptions::PyValueError;
+use crate::errors::to_py;
+use lwl::datasets::{CrossData, Dataset};
 use pyo3::prelude::*;
 
 /// A pair of numpy arrays.
@@ -31,12 +31,7 @@ pub fn cross_data<'py>(
     seed: u64,
     irrelevant: usize,
 ) -> PyResult<Quad<'py>> {
-    let dim = CrossDim::parse(name).ok_or_else(|| {
-        PyValueError::new_err(format!(
-            "unknown dataset `{name}` (known: cross2d, cross10d, cross20d)"
-        ))
-    })?;
-    let mut data = CrossData::new(dim, seed, irrelevant);
+    let mut data = CrossData::named(name, seed, irrelevant).map_err(to_py)?;
     let test = data.test();
     let train = data.fixed(points);
     let (x_train, y_train) = arrays(py, train)?;

@@ -15,6 +15,7 @@ pub fn to_py(e: Error) -> PyErr {
         | Error::UnknownParam { .. }
         | Error::DimensionMismatch { .. }
         | Error::NonFinite { .. }
+        | Error::UnknownDataset(_)
         | Error::Empty(_)
         | Error::DataFile { .. }
         | Error::Format { .. } => PyValueError::new_err(msg),

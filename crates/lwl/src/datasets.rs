@@ -92,6 +92,13 @@ pub struct CrossData {
 }
 
 impl CrossData {
+    /// The instance of the benchmark named `name` (`cross2d`, `cross10d`, `cross20d`);
+    /// [`Error::UnknownDataset`](crate::Error::UnknownDataset) for any other name.
+    pub fn named(name: &str, seed: u64, irrelevant: usize) -> crate::Result<CrossData> {
+        let dim = CrossDim::parse(name).ok_or_else(|| crate::Error::UnknownDataset(name.into()))?;
+        Ok(CrossData::new(dim, seed, irrelevant))
+    }
+
     /// The instance of `dim` for `seed`.
     pub fn new(dim: CrossDim, seed: u64, irrelevant: usize) -> CrossData {
         CrossData {

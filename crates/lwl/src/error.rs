@@ -45,6 +45,9 @@ pub enum Error {
         /// The value found there.
         value: f64,
     },
+    /// A built-in benchmark name that does not exist.
+    #[error("unknown dataset `{0}` (known: cross2d, cross10d, cross20d)")]
+    UnknownDataset(String),
     /// A call needs data that is not there (an empty memory, an empty data set).
     #[error("{0}")]
     Empty(String),
