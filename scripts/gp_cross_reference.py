@@ -2,24 +2,23 @@
 """A batch reference for the cross2d fixed-set figures: Gaussian-process regression
 (scikit-learn, squared-exponential kernel with one length scale per input plus a white
 noise term, hyperparameters by maximum marginal likelihood, best of 11 starts) fitted to exactly the data
-`lwl eval --dataset cross2d --points N --seed S` learns from (written by `lwl dataset`).
+`lwl eval --dataset cross2d --points N --seed S` learns from (`lwl.cross_data`, the same
+arrays `lwl dataset` writes).
 
 It measures how low a near-optimal batch smoother gets with the benchmark's noise
 (standard deviation 0.1) and N points; it is a measurement, not a test.
 
-    python3 scripts/gp_cross_reference.py [--lwl target/release/lwl] [--points 500]
-                                          [--seeds 1-10] [--kernel rbf|matern32|matern52]
+    target/pyenv/bin/python scripts/gp_cross_reference.py [--points 500] [--seeds 1-10]
+                                                          [--kernel rbf|matern32|matern52]
 
 Prints one JSON object: the per-seed nMSE on the 41 x 41 test grid, their mean and
-standard deviation, and the fitted kernels. Needs numpy and scikit-learn (the test
-environment under target/pyenv has both).
+standard deviation, and the fitted kernels. Needs the lwl package, numpy and scikit-learn
+(the test environment under target/pyenv has all three).
 """
 import argparse
 import json
-import os
-import subprocess
-import tempfile
 
+import lwl
 import numpy as np
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
@@ -28,11 +27,6 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteK
 def seeds(text):
     lo, _, hi = text.partition("-")
     return range(int(lo), int(hi or lo) + 1)
-
-
-def read(path):
-    data = np.loadtxt(path, delimiter=",", skiprows=1)
-    return data[:, :-1], data[:, -1]
 
 
 def kernel(kind, n_in):
@@ -47,28 +41,19 @@ def kernel(kind, n_in):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--lwl", default="target/release/lwl")
     ap.add_argument("--points", type=int, default=500)
     ap.add_argument("--seeds", type=seeds, default=seeds("1-10"))
     ap.add_argument("--kernel", choices=["rbf", "matern32", "matern52"], default="rbf")
     args = ap.parse_args()
     per_seed, kernels = {}, {}
-    with tempfile.TemporaryDirectory() as tmp:
-        train, test = os.path.join(tmp, "train.csv"), os.path.join(tmp, "test.csv")
-        for s in args.seeds:
-            subprocess.run(
-                [args.lwl, "dataset", "--dataset", "cross2d", "--points", str(args.points),
-                 "--seed", str(s), "--train-out", train, "--test-out", test],
-                check=True,
-            )
-            x, y = read(train)
-            xt, yt = read(test)
-            gp = GaussianProcessRegressor(
-                kernel(args.kernel, x.shape[1]), normalize_y=True,
-                n_restarts_optimizer=10, random_state=s,
-            ).fit(x, y)
-            per_seed[s] = float(np.mean((gp.predict(xt) - yt) ** 2) / np.var(yt))
-            kernels[s] = f"{gp.kernel_}, log marginal likelihood {gp.log_marginal_likelihood_value_:.2f}"
+    for s in args.seeds:
+        x, y, xt, yt = lwl.cross_data("cross2d", points=args.points, seed=s)
+        gp = GaussianProcessRegressor(
+            kernel(args.kernel, x.shape[1]), normalize_y=True,
+            n_restarts_optimizer=10, random_state=s,
+        ).fit(x, y)
+        per_seed[s] = float(np.mean((gp.predict(xt) - yt) ** 2) / np.var(yt))
+        kernels[s] = f"{gp.kernel_}, log marginal likelihood {gp.log_marginal_likelihood_value_:.2f}"
     values = np.array(list(per_seed.values()))
     print(json.dumps({
         "kernel": args.kernel, "points": args.points, "nmse": per_seed,
