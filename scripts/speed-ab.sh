@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Sets one build's cross2d update time against another's by interleaved runs, so that the
+# host's drift (±40 % within minutes on this project's VM) cancels out of the ratio.
+# Usage: scripts/speed-ab.sh NEW_LWL OLD_LWL [PAIRS, default 21]
+# Both binaries run the reference's settings (issue 2) on cross2d, 500 points × 20 epochs
+# and a 100,000-point stream, seed 1, `--latency 10000`, pinned to CPU 1; the order within
+# a pair alternates. Prints, per protocol, the medians of both builds' mean update times
+# and of the per-pair ratios NEW/OLD of the mean and of the p50 of 10,000 timed updates.
+# The old build must accept the same `lwl eval` flags (any build since `--latency` did).
+set -euo pipefail
+new=${1:?NEW_LWL}
+old=${2:?OLD_LWL}
+pairs=${3:-21}
+ref="--set init_d=50 --set init_alpha=250 --set w_gen=0.2"
+out=$(mktemp)
+trap 'rm -f "$out"' EXIT
+for i in $(seq 1 "$pairs"); do
+  for proto in "500x20:--points 500 --epochs 20" "stream:--stream 100000"; do
+    tag=${proto%%:*}
+    if ((i % 2)); then order="new old"; else order="old new"; fi
+    for which in $order; do
+      if [ "$which" = new ]; then bin=$new; else bin=$old; fi
+      # shellcheck disable=SC2086 # the flags are words on purpose
+      taskset -c 1 "$bin" eval --algo lwpr --dataset cross2d ${proto#*:} --seed 1 $ref \
+        --latency 10000 --json |
+        python3 -c "import json,sys; d=json.load(sys.stdin); print('$tag $which $i', d['update_us'], d['latency']['update_us']['p50'])" >>"$out"
+    done
+  done
+done
+python3 - "$out" <<'EOF'
+import statistics as st, sys
+rows = [l.split() for l in open(sys.argv[1])]
+for tag in ("500x20", "stream"):
+    runs = {(r[1], r[2]): (float(r[3]), float(r[4])) for r in rows if r[0] == tag}
+    pairs = sorted({r[2] for r in rows if r[0] == tag}, key=int)
+    new = [runs[("new", i)] for i in pairs]
+    old = [runs[("old", i)] for i in pairs]
+    mean_ratio = st.median(a[0] / b[0] for a, b in zip(new, old))
+    p50_ratio = st.median(a[1] / b[1] for a, b in zip(new, old))
+    print(f"{tag}: {len(pairs)} pairs; mean update µs new {st.median(a[0] for a in new):.3f}, "
+          f"old {st.median(b[0] for b in old):.3f}; median ratio new/old: mean {mean_ratio:.3f}, "
+          f"p50 {p50_ratio:.3f}")
+EOF
