@@ -4,7 +4,10 @@
 # Usage: scripts/speed-ab.sh NEW_LWL OLD_LWL [PAIRS, default 21]
 # Both binaries run the reference's settings (issue 2) on cross2d, 500 points × 20 epochs
 # and a 100,000-point stream, seed 1, `--latency 10000`, pinned to CPU 1; the order within
-# a pair alternates. Prints, per protocol, the medians of both builds' mean update times
+# a pair alternates. Each build runs its own default rule set: commit `75d9695`, which
+# measured the README's `--latency` table, defaulted to `steps=guarded`, the rules of that
+# table's cross2d rows, so its times are the table's at the day's host speed. Prints, per
+# protocol, the medians of both builds' mean update times
 # and of the per-pair ratios NEW/OLD of the mean and of the p50 of 10,000 timed updates.
 # The old build must accept the same `lwl eval` flags (any build since `--latency` did).
 set -euo pipefail
