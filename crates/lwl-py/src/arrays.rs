@@ -96,3 +96,15 @@ pub fn to_numpy<'py>(
         .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok(a.into_pyarray(py).into_any())
 }
+
+/// `D` (or `M`) as a full `n×n` row-major matrix, whatever the storage.
+pub fn full_matrix(stored: &[f64], n: usize) -> Vec<f64> {
+    if stored.len() == n * n {
+        return stored.to_vec();
+    }
+    let mut m = vec![0.0; n * n];
+    for (i, v) in stored.iter().enumerate().take(n) {
+        m[i * n + i] = *v;
+    }
+    m
+}

@@ -1,6 +1,6 @@
 //! `lwl.LWPR`: the Rust [`lwl::Lwpr`] with views of its receptive fields.
 
-use crate::arrays::to_numpy;
+use crate::arrays::{full_matrix, to_numpy};
 use crate::learner::PyLearner;
 use crate::params::ParamValue;
 use lwl::lwpr::{FieldView, InitD, Prediction};
@@ -101,18 +101,6 @@ impl PyLearner for Lwpr {
         jac.copy_from_slice(&s.jacobian);
         Ok(())
     }
-}
-
-/// `D` (or `M`) as a full `n×n` row-major matrix, whatever the storage.
-fn full_matrix(stored: &[f64], n: usize) -> Vec<f64> {
-    if stored.len() == n * n {
-        return stored.to_vec();
-    }
-    let mut m = vec![0.0; n * n];
-    for (i, v) in stored.iter().enumerate().take(n) {
-        m[i * n + i] = *v;
-    }
-    m
 }
 
 fn field_dict<'py>(py: Python<'py>, f: &FieldView<'_>, n: usize) -> PyResult<Bound<'py, PyDict>> {

@@ -1,12 +1,12 @@
 //! `lwl.RFWR`: the Rust [`lwl::Rfwr`] (Receptive Field Weighted Regression).
 
-use crate::arrays::to_numpy;
+use crate::arrays::{full_matrix, to_numpy};
 use crate::learner::PyLearner;
 use crate::params::ParamValue;
 use lwl::rfwr::Prediction;
 use lwl::{Kernel, Rfwr, RfwrParams};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
 /// A list parameter as Python shows it: one value stays a number.
 fn list_or_scalar(v: &[f64]) -> ParamValue {
@@ -157,6 +157,45 @@ crate::learner_class! {
             let data: Vec<f64> =
                 self.model.fields().iter().flat_map(|f| f.c.iter().copied()).collect();
             to_numpy(py, data, &[self.model.n_fields(), n])
+        }
+
+        /// Distance metrics `D` of the receptive fields, shape (n_fields, n_in, n_in), in
+        /// normalised input units.
+        fn distance_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+            let n = self.model.n_in();
+            let data: Vec<f64> =
+                self.model.fields().iter().flat_map(|f| full_matrix(f.metric.d(), n)).collect();
+            to_numpy(py, data, &[self.model.n_fields(), n, n])
+        }
+
+        /// The receptive fields, one dict each (copies): ``center``, ``D``, ``M``, ``beta``
+        /// (shape (n_in + 1, n_out): the slopes of the inputs, then the intercept, applied to
+        /// ``(x - center, 1)`` in normalised units), ``ridge`` (n_in + 1), ``lambda``,
+        /// ``n_data`` (effective samples), ``W`` (the trace of eq. 16), ``learning_rates`` (of
+        /// the stored entries of ``M``) and ``trustworthy`` (whether the
+        /// field votes in predictions).
+        fn fields<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+            let (n, m) = (self.model.n_in(), self.model.n_out());
+            let items = self
+                .model
+                .fields()
+                .iter()
+                .map(|f| {
+                    let d = PyDict::new(py);
+                    d.set_item("center", to_numpy(py, f.c.clone(), &[n])?)?;
+                    d.set_item("D", to_numpy(py, full_matrix(f.metric.d(), n), &[n, n])?)?;
+                    d.set_item("M", to_numpy(py, full_matrix(f.metric.m(), n), &[n, n])?)?;
+                    d.set_item("beta", to_numpy(py, f.beta.clone(), &[n + 1, m])?)?;
+                    d.set_item("ridge", to_numpy(py, f.ridge.clone(), &[f.ridge.len()])?)?;
+                    d.set_item("lambda", f.lambda)?;
+                    d.set_item("n_data", f.n_data)?;
+                    d.set_item("W", f.w_sum)?;
+                    d.set_item("learning_rates", to_numpy(py, f.alpha.clone(), &[f.alpha.len()])?)?;
+                    d.set_item("trustworthy", self.model.is_trusted(f))?;
+                    Ok(d)
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            PyList::new(py, items)
         }
 
         /// Receptive fields and samples learned, as text.

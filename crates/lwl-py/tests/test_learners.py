@@ -145,6 +145,40 @@ def test_rfwr_jacobian_matches_finite_differences(cross_train):
         np.testing.assert_allclose(jac[0], fd, rtol=1e-4, atol=1e-6)
 
 
+def test_rfwr_field_views_reproduce_predict(cross_train):
+    """Eq. 4 evaluated in numpy over ``fields()`` gives ``predict`` (2 outputs, scaled inputs)."""
+    x, y = cross_train
+    y2 = np.column_stack([y, 2 * y - x[:, 0]])
+    norm = np.array([0.5, 2.0])
+    m = train(make("RFWR", n_out=2, norm_in=norm.tolist()), x, y2)
+    fields = m.fields()
+    assert len(fields) == m.n_fields > 1
+    np.testing.assert_array_equal(m.centers(), [f["center"] for f in fields])
+    np.testing.assert_array_equal(m.distance_metrics(), [f["D"] for f in fields])
+    for f in fields:
+        np.testing.assert_allclose(f["M"].T @ f["M"], f["D"], rtol=1e-12, atol=1e-12)
+        assert f["beta"].shape == (3, 2) and f["ridge"].shape == (3,)
+        assert f["trustworthy"] == (f["n_data"] >= 2 * (2 + 1))
+    assert any(f["trustworthy"] for f in fields) and not all(f["trustworthy"] for f in fields)
+    for q in np.random.default_rng(3).uniform(-1, 1, size=(60, 2)):
+        z = q / norm
+        sums = {True: [np.zeros(2), 0.0], False: [np.zeros(2), 0.0]}  # trusted / all
+        for f in fields:
+            dx = z - f["center"]
+            w = np.exp(-0.5 * dx @ f["D"] @ dx)
+            if w <= m.cutoff:
+                continue
+            local = np.append(dx, 1.0) @ f["beta"]
+            for key in {False, f["trustworthy"]}:
+                sums[key][0] += w * local
+                sums[key][1] += w
+        num, den = sums[True] if sums[True][1] > 0 else sums[False]
+        expected = num / den if den > 0 else np.zeros(2)
+        np.testing.assert_allclose(m.predict(q), expected, rtol=1e-9, atol=1e-12)
+    fields[0]["beta"][:] = 99.0
+    assert not np.any(m.fields()[0]["beta"] == 99.0), "views must be copies"
+
+
 @pytest.mark.parametrize("norm_in", [None, [0.3, 7.1]])
 def test_pickle_round_trip_predicts_and_learns_identically(learner_name, cross_train, grid,
                                                           norm_in):

@@ -222,6 +222,11 @@ class RFWR:
         """Counters of creations, prunings, re-initialisations, skipped updates."""
     def centers(self) -> _Array:
         """Centres of the receptive fields, shape (n_fields, n_in)."""
+    def distance_metrics(self) -> _Array:
+        """Distance metrics D of the receptive fields, shape (n_fields, n_in, n_in)."""
+    def fields(self) -> list[dict[str, Any]]:
+        """The receptive fields, one dict each (copies): center, D, M, beta (n_in + 1, n_out;
+        slopes, then intercept), ridge, lambda, n_data, W, learning_rates, trustworthy."""
     def get_params(self) -> dict[str, Any]: ...
     input_names: list[str]
     output_names: list[str]

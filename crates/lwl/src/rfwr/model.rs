@@ -484,7 +484,7 @@ impl Rfwr {
     /// determine its `n+1` coefficients twice over); until then only if no trusted field
     /// is active.
     #[inline]
-    fn is_trusted(&self, field: &Field) -> bool {
+    pub fn is_trusted(&self, field: &Field) -> bool {
         field.n_data >= 2.0 * (self.n_in() + 1) as f64
     }
 
