@@ -262,6 +262,7 @@ pub(crate) fn irrelevant_with(
     let trials = args.trials.unwrap_or(10).max(1);
     let fixed = args.points.map(|n| n.max(1));
     let (mut test1, mut test2, mut test2_masked) = (Vec::new(), Vec::new(), Vec::new());
+    let mut test1_restricted = Vec::new();
     let mut test2_split: [Vec<f64>; 4] = Default::default();
     let (mut fields, mut reinit) = (Vec::new(), Vec::new());
     let mut stats: [InputStats; 6] = Default::default();
@@ -304,6 +305,9 @@ pub(crate) fn irrelevant_with(
         // full prediction; "masked" is Test2's inputs with Test1's coefficients, i.e. what
         // the offset does through the activations alone.
         let (mut p1, mut p2, mut pm, mut target) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // Test1 read as the model restricted to x1, x2: activations without the irrelevant
+        // inputs too (as if every field saw them at its centre).
+        let mut p1r = Vec::new();
         // split[0]: Test2's fresh irrelevant inputs without the offset; split[k]: the offset
         // on irrelevant input k only.
         let mut split: [Vec<f64>; 4] = Default::default();
@@ -315,6 +319,8 @@ pub(crate) fn irrelevant_with(
                 let mut y = [0.0];
                 model.predict_with_inputs(&test1_row(x1, x2), &use_input, &mut y)?;
                 p1.push(y[0]);
+                model.predict_on_inputs(&test1_row(x1, x2), &use_input, &mut y)?;
+                p1r.push(y[0]);
                 // The irrelevant inputs are drawn once; the variants of Test2 add the
                 // offset to all, none or one of them (same draws, so they are comparable).
                 let fresh = test_inputs.row(x1, x2, 0.0, &mut rng);
@@ -338,6 +344,7 @@ pub(crate) fn irrelevant_with(
             }
         }
         test1.push(lwl::metrics::nmse(&p1, &target, 1)[0]);
+        test1_restricted.push(lwl::metrics::nmse(&p1r, &target, 1)[0]);
         test2.push(lwl::metrics::nmse(&p2, &target, 1)[0]);
         test2_masked.push(lwl::metrics::nmse(&pm, &target, 1)[0]);
         for (acc, p) in test2_split.iter_mut().zip(&split) {
@@ -359,6 +366,7 @@ pub(crate) fn irrelevant_with(
     let (t1m, t1s) = mean_sd(&test1);
     let (t2m, t2s) = mean_sd(&test2);
     let (tmm, tms) = mean_sd(&test2_masked);
+    let (trm, trs) = mean_sd(&test1_restricted);
     let abs: Vec<f64> = stats[2..5].iter().flat_map(|s| s.beta.iter().map(|v| v.abs())).collect();
     let (abs_m, abs_s) = mean_sd(&abs);
     let protocol = match fixed {
@@ -383,6 +391,14 @@ pub(crate) fn irrelevant_with(
         "Test2 inputs, beta_0..beta_2 only (activations)", tmm, tms
     )?;
     writeln!(text, "{:>44} {:>10.2}", "Test2 / Test1", t2m / t1m)?;
+    writeln!(
+        text,
+        "{:>44} {:>10.4} {:>10.4}  (Test2 / it: {:.2})",
+        "Test1 read as the model on x1, x2 alone",
+        trm,
+        trs,
+        t2m / trm
+    )?;
     let split_names = ["no offset", "offset on constant only", "on walk only", "on copy only"];
     let split_stats: Vec<(f64, f64)> = test2_split.iter().map(|v| mean_sd(v)).collect();
     for (name, (m, sd)) in split_names.iter().zip(&split_stats) {
@@ -442,6 +458,7 @@ pub(crate) fn irrelevant_with(
         "test1_nmse": test1,
         "test2_nmse": test2,
         "test2_masked_nmse": test2_masked,
+        "test1_restricted_nmse": test1_restricted,
         "test2_split": split_names.iter().zip(&split_stats).map(|(n, (m, sd))| {
             json!({ "variant": n, "nmse_mean": m, "nmse_sd": sd, "to_test1": m / t1m })
         }).collect::<Vec<_>>(),
@@ -458,6 +475,7 @@ pub(crate) fn irrelevant_with(
             "test2_nmse_sd": t2s,
             "test2_masked_nmse": tmm,
             "test2_to_test1": t2m / t1m,
+            "test1_restricted_nmse": trm,
             "irrelevant_abs_beta": abs_m,
             "irrelevant_abs_beta_sd": abs_s,
         },
@@ -814,9 +832,12 @@ mod tests {
         .unwrap()
         .json;
         let use_input = [true, true, false, false, false];
-        for (model, got) in kept.iter().zip(out["test1_nmse"].as_array().unwrap()) {
+        let restricted = out["test1_restricted_nmse"].as_array().unwrap();
+        for ((model, got), got_r) in
+            kept.iter().zip(out["test1_nmse"].as_array().unwrap()).zip(restricted)
+        {
             let (mut pred, mut target) = (Vec::new(), Vec::new());
-            let mut other = Vec::new();
+            let (mut other, mut on_relevant) = (Vec::new(), Vec::new());
             for i in 0..41 {
                 for j in 0..41 {
                     let (x1, x2) = (-1.0 + 0.05 * i as f64, -1.0 + 0.05 * j as f64);
@@ -826,12 +847,18 @@ mod tests {
                     // Another reading (the walk at 0.1 instead of 0) gives another number.
                     model.predict_with_inputs(&[x1, x2, 0.1, 0.1, x1], &use_input, &mut y).unwrap();
                     other.push(y[0]);
+                    // The restricted reading ignores the irrelevant inputs' values.
+                    model.predict_on_inputs(&[x1, x2, 9.0, -9.0, 9.0], &use_input, &mut y).unwrap();
+                    on_relevant.push(y[0]);
                     target.push(datasets::cross(x1, x2));
                 }
             }
             let want = lwl::metrics::nmse(&pred, &target, 1)[0];
             assert_eq!(got.as_f64().unwrap(), want);
             assert_ne!(lwl::metrics::nmse(&other, &target, 1)[0], want);
+            let want_r = lwl::metrics::nmse(&on_relevant, &target, 1)[0];
+            assert_eq!(got_r.as_f64().unwrap(), want_r);
+            assert_ne!(want_r, want);
         }
         assert_eq!(kept.len(), 2);
     }

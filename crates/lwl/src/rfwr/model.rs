@@ -384,7 +384,7 @@ impl Rfwr {
             let (xn, rest) = buf.split_at_mut(n);
             let (dx, y_all) = rest.split_at_mut(n);
             self.norm.input(x, xn);
-            self.weighted_mean(xn, dx, y, y_all, None);
+            self.weighted_mean(xn, dx, y, y_all, Masked::None);
         });
         for (j, v) in y.iter_mut().enumerate() {
             *v = self.norm.output_back(j, *v);
@@ -412,6 +412,38 @@ impl Rfwr {
     /// assert!((y[0] - 1.5).abs() < 1e-3);
     /// ```
     pub fn predict_with_inputs(&self, x: &[f64], use_input: &[bool], y: &mut [f64]) -> Result<()> {
+        self.predict_masked(x, use_input, y, Masked::Slopes(use_input))
+    }
+
+    /// The model restricted to the inputs where `use_input` is `true`: the activations and
+    /// the local models both ignore the other inputs, as if every field saw them at its
+    /// centre (the distance uses the kept inputs' block of `D`). With every input kept it
+    /// is [`Rfwr::predict`]. One reading of §4.2's "Test1" (`lwl experiment
+    /// rfwr-irrelevant` reports it beside [`Rfwr::predict_with_inputs`]'s).
+    ///
+    /// ```
+    /// use lwl::rfwr::RfwrParams;
+    /// let mut model = RfwrParams::new(2, 1).init_d(25.0).update_d(false).build().unwrap();
+    /// let mut y = [0.0];
+    /// model.update(&[0.0, 0.0], &[1.0], &mut y).unwrap();
+    /// // Far along the second input: no field is active, unless that input is ignored.
+    /// model.predict(&[0.0, 3.0], &mut y).unwrap();
+    /// assert_eq!(y[0], 0.0);
+    /// model.predict_on_inputs(&[0.0, 3.0], &[true, false], &mut y).unwrap();
+    /// assert!((y[0] - 1.0).abs() < 1e-3); // the one field's fit (ridge-shrunk)
+    /// ```
+    pub fn predict_on_inputs(&self, x: &[f64], use_input: &[bool], y: &mut [f64]) -> Result<()> {
+        self.predict_masked(x, use_input, y, Masked::Inputs(use_input))
+    }
+
+    /// [`Rfwr::predict`] under `mask` (`use_input` is the mask's slice, checked here).
+    fn predict_masked(
+        &self,
+        x: &[f64],
+        use_input: &[bool],
+        y: &mut [f64],
+        mask: Masked<'_>,
+    ) -> Result<()> {
         let n = self.n_in();
         check_vector("x", x, n)?;
         check_len("use_input", use_input.len(), n)?;
@@ -420,7 +452,7 @@ impl Rfwr {
             let (xn, rest) = buf.split_at_mut(n);
             let (dx, y_all) = rest.split_at_mut(n);
             self.norm.input(x, xn);
-            self.weighted_mean(xn, dx, y, y_all, Some(use_input));
+            self.weighted_mean(xn, dx, y, y_all, mask);
         });
         for (j, v) in y.iter_mut().enumerate() {
             *v = self.norm.output_back(j, *v);
@@ -437,7 +469,7 @@ impl Rfwr {
         dx: &mut [f64],
         y: &mut [f64],
         y_all: &mut [f64],
-        mask: Option<&[bool]>,
+        mask: Masked<'_>,
     ) -> (f64, f64, bool) {
         let m = self.n_out();
         let q_limit = self.params.kernel.q_limit(self.params.cutoff);
@@ -445,15 +477,19 @@ impl Rfwr {
         y_all.fill(0.0);
         let (mut sum_t, mut sum_all, mut max_w) = (0.0, 0.0, 0.0f64);
         for field in &self.fields {
-            let Some(w) = self.activation(field, xn, dx, q_limit) else { continue };
+            let w = match mask {
+                Masked::Inputs(keep) => self.activation_on(field, xn, dx, q_limit, keep),
+                _ => self.activation(field, xn, dx, q_limit),
+            };
+            let Some(w) = w else { continue };
             max_w = max_w.max(w);
             sum_all += w;
             let trusted = self.is_trusted(field);
             if trusted {
                 sum_t += w;
             }
-            if let Some(mask) = mask {
-                for (d, keep) in dx.iter_mut().zip(mask) {
+            if let Masked::Slopes(keep) = mask {
+                for (d, keep) in dx.iter_mut().zip(keep) {
                     if !keep {
                         *d = 0.0;
                     }
@@ -494,6 +530,28 @@ impl Rfwr {
         for i in 0..dx.len() {
             dx[i] = xn[i] - field.c[i];
         }
+        self.weight_at(field, dx, q_limit)
+    }
+
+    /// [`Rfwr::activation`] with the inputs where `!keep` at the field's centre (`dx = 0`).
+    #[inline]
+    fn activation_on(
+        &self,
+        field: &Field,
+        xn: &[f64],
+        dx: &mut [f64],
+        q_limit: f64,
+        keep: &[bool],
+    ) -> Option<f64> {
+        for i in 0..dx.len() {
+            dx[i] = if keep[i] { xn[i] - field.c[i] } else { 0.0 };
+        }
+        self.weight_at(field, dx, q_limit)
+    }
+
+    /// The activation at offset `dx` from the field's centre, if it exceeds the cutoff.
+    #[inline]
+    fn weight_at(&self, field: &Field, dx: &[f64], q_limit: f64) -> Option<f64> {
         let q = field.metric.quad_limited(dx, q_limit);
         if q > q_limit {
             return None;
@@ -526,7 +584,8 @@ impl Rfwr {
             let (dx, rest) = rest.split_at_mut(n);
             let (ddx, y_all) = rest.split_at_mut(n);
             self.norm.input(x, xn);
-            let (sum_w, max_w, use_all) = self.weighted_mean(xn, dx, &mut out.y, y_all, None);
+            let (sum_w, max_w, use_all) =
+                self.weighted_mean(xn, dx, &mut out.y, y_all, Masked::None);
             out.max_activation = max_w;
             out.sum_activation = sum_w;
             out.confidence.fill(0.0);
@@ -738,6 +797,17 @@ impl Learner for Rfwr {
             ("skipped_updates".into(), s.skipped as f64),
         ]
     }
+}
+
+/// Which parts of a prediction an input mask applies to.
+#[derive(Clone, Copy)]
+enum Masked<'a> {
+    /// No mask: every input in the activations and the local models.
+    None,
+    /// The local models use only the kept inputs' slopes; the activations use every input.
+    Slopes(&'a [bool]),
+    /// Activations and local models both see only the kept inputs.
+    Inputs(&'a [bool]),
 }
 
 #[cfg(test)]

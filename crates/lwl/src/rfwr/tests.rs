@@ -688,6 +688,90 @@ fn same_seed_same_model_and_serde_round_trip() {
     assert_eq!(c, d);
 }
 
+/// Eq. 4 evaluated from the public field views, with the inputs where `!keep` left out of
+/// the local models and, if `in_activations`, out of the distances too (at each field's
+/// centre); trusted fields only, unless none is active.
+fn eq4_masked(model: &Rfwr, x: &[f64], keep: &[bool], in_activations: bool) -> Vec<f64> {
+    let (n, m) = (model.n_in(), model.n_out());
+    let (mut trusted, mut all) = ((0.0, vec![0.0; m]), (0.0, vec![0.0; m]));
+    for f in model.fields() {
+        let dx: Vec<f64> = (0..n).map(|i| x[i] - f.c[i]).collect();
+        let dq: Vec<f64> =
+            (0..n).map(|i| if in_activations && !keep[i] { 0.0 } else { dx[i] }).collect();
+        let mut q = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                q += dq[i] * f.metric.d_at(i, j) * dq[j];
+            }
+        }
+        let w = (-0.5 * q).exp();
+        if w <= model.params().cutoff {
+            continue;
+        }
+        let sums = if model.is_trusted(f) { vec![&mut trusted, &mut all] } else { vec![&mut all] };
+        for (sw, sy) in sums {
+            *sw += w;
+            for (j, v) in sy.iter_mut().enumerate() {
+                let slopes: f64 =
+                    (0..n).filter(|&i| keep[i]).map(|i| f.beta[i * m + j] * dx[i]).sum();
+                *v += w * (f.beta[n * m + j] + slopes);
+            }
+        }
+    }
+    let (sw, sy) = if trusted.0 > 0.0 { trusted } else { all };
+    sy.iter().map(|v| if sw > 0.0 { v / sw } else { 0.0 }).collect()
+}
+
+#[test]
+fn masked_predictions_are_eq4_on_the_kept_inputs() {
+    // A full metric couples the inputs, so leaving one out of the distance is not the same
+    // as leaving out its diagonal entry.
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    let mut model = RfwrParams::new(3, 2).init_d(8.0).seed(2).build().unwrap();
+    let mut yp = [0.0; 2];
+    for _ in 0..3000 {
+        let x: Vec<f64> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let y = [x[0] * x[1] + x[2], (2.0 * x[0]).sin() - x[2] * x[2]];
+        model.update(&x, &y, &mut yp).unwrap();
+    }
+    assert!(model.fields().iter().any(|f| f.metric.d_at(0, 2).abs() > 1e-3), "coupled metric");
+    let masks = [[true, true, true], [true, false, true], [false, true, false]];
+    let mut differ = 0;
+    for _ in 0..50 {
+        let x: Vec<f64> = (0..3).map(|_| rng.random_range(-1.2..1.2)).collect();
+        for keep in &masks {
+            let (mut slopes, mut inputs) = ([0.0; 2], [0.0; 2]);
+            model.predict_with_inputs(&x, keep, &mut slopes).unwrap();
+            model.predict_on_inputs(&x, keep, &mut inputs).unwrap();
+            for (got, want) in [
+                (slopes, eq4_masked(&model, &x, keep, false)),
+                (inputs, eq4_masked(&model, &x, keep, true)),
+            ] {
+                for j in 0..2 {
+                    assert!(
+                        (got[j] - want[j]).abs() <= 1e-12 * (1.0 + want[j].abs()),
+                        "{got:?} {want:?}"
+                    );
+                }
+            }
+            if keep.iter().all(|k| *k) {
+                let mut full = [0.0; 2];
+                model.predict(&x, &mut full).unwrap();
+                assert_eq!(full, inputs);
+                assert_eq!(full, slopes);
+            } else if slopes != inputs {
+                differ += 1;
+            }
+        }
+    }
+    assert!(differ > 50, "the two masks differ on most points ({differ} of 100)");
+    // Bad input: typed errors.
+    let mut y = [0.0; 2];
+    assert!(model.predict_on_inputs(&[0.0, 0.0, f64::NAN], &[true; 3], &mut y).is_err());
+    assert!(model.predict_on_inputs(&[0.0; 3], &[true; 2], &mut y).is_err());
+    assert!(model.predict_on_inputs(&[0.0; 3], &[true; 3], &mut [0.0]).is_err());
+}
+
 #[test]
 fn update_reports_the_prediction_made_before_learning() {
     let mut model = cross_model(1, 2);
