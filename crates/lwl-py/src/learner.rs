@@ -185,23 +185,12 @@ pub fn predict<'py, M: PyLearner>(
     return_conf: bool,
     return_jacobian: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (n_in, n_out) = (model.n_in(), model.n_out());
-    let xr = rows(x, "x")?;
-    if xr.cols != n_in {
-        let hint = if xr.ndim == 1 && n_in == 1 {
-            "; pass a 2-D array of shape (N, 1) for a batch"
-        } else {
-            ""
-        };
-        return Err(value_error(format!(
-            "x: expected {n_in} {}, got {}{hint}",
-            if xr.ndim == 2 { "columns (inputs)" } else { "inputs" },
-            xr.cols
-        )));
+    if !(return_conf || return_jacobian) {
+        return predict_each(py, model, x, |m, x, y| m.predict(x, y));
     }
-    check_finite("x", &xr)?;
-    let detailed = return_conf || return_jacobian;
-    if detailed && !M::DETAILED {
+    let (n_in, n_out) = (model.n_in(), model.n_out());
+    let xr = input_rows(model, x)?;
+    if !M::DETAILED {
         return Err(PyRuntimeError::new_err(format!(
             "{} gives no confidence or Jacobian",
             M::ALGORITHM
@@ -212,15 +201,6 @@ pub fn predict<'py, M: PyLearner>(
     let (y, conf, jac) = py
         .detach(|| -> lwl::Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
             let mut y = vec![0.0; n * n_out];
-            if !detailed {
-                for i in 0..n {
-                    model.predict(
-                        &xs[i * n_in..(i + 1) * n_in],
-                        &mut y[i * n_out..(i + 1) * n_out],
-                    )?;
-                }
-                return Ok((y, Vec::new(), Vec::new()));
-            }
             let mut conf = vec![0.0; n * n_out];
             let mut jac = vec![0.0; n * n_out * n_in];
             let mut s = model.scratch();
@@ -238,11 +218,7 @@ pub fn predict<'py, M: PyLearner>(
         .py()?;
     let single = xr.ndim <= 1;
     let y_shape: Vec<usize> = if single { vec![n_out] } else { vec![n, n_out] };
-    let y = to_numpy(py, y, &y_shape)?;
-    if !detailed {
-        return Ok(y);
-    }
-    let mut parts = vec![y];
+    let mut parts = vec![to_numpy(py, y, &y_shape)?];
     if return_conf {
         parts.push(to_numpy(py, conf, &y_shape)?);
     }
@@ -251,6 +227,52 @@ pub fn predict<'py, M: PyLearner>(
         parts.push(to_numpy(py, jac, &j_shape)?);
     }
     Ok(PyTuple::new(py, parts)?.into_any())
+}
+
+/// `f(model, x_i, y_i)` for each row of `x` (one sample or a batch), checked as `predict`
+/// checks it; returns the predictions shaped as `predict` does. The interpreter is
+/// released meanwhile.
+pub fn predict_each<'py, M: PyLearner>(
+    py: Python<'py>,
+    model: &M,
+    x: &Bound<'py, PyAny>,
+    f: impl Fn(&M, &[f64], &mut [f64]) -> lwl::Result<()> + Send + Sync,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (n_in, n_out) = (model.n_in(), model.n_out());
+    let xr = input_rows(model, x)?;
+    let n = xr.rows;
+    let xs = xr.data()?;
+    let y = py
+        .detach(|| -> lwl::Result<Vec<f64>> {
+            let mut y = vec![0.0; n * n_out];
+            for i in 0..n {
+                f(model, &xs[i * n_in..(i + 1) * n_in], &mut y[i * n_out..(i + 1) * n_out])?;
+            }
+            Ok(y)
+        })
+        .py()?;
+    let y_shape: Vec<usize> = if xr.ndim <= 1 { vec![n_out] } else { vec![n, n_out] };
+    to_numpy(py, y, &y_shape)
+}
+
+/// `x` as rows of the model's inputs: the right width, finite.
+fn input_rows<'py, M: PyLearner>(model: &M, x: &Bound<'py, PyAny>) -> PyResult<Rows<'py>> {
+    let n_in = model.n_in();
+    let xr = rows(x, "x")?;
+    if xr.cols != n_in {
+        let hint = if xr.ndim == 1 && n_in == 1 {
+            "; pass a 2-D array of shape (N, 1) for a batch"
+        } else {
+            ""
+        };
+        return Err(value_error(format!(
+            "x: expected {n_in} {}, got {}{hint}",
+            if xr.ndim == 2 { "columns (inputs)" } else { "inputs" },
+            xr.cols
+        )));
+    }
+    check_finite("x", &xr)?;
+    Ok(xr)
 }
 
 /// The model's bytes: lwl's binary model-file format (what `save` writes to a `.lwl` file),

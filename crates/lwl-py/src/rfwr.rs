@@ -151,6 +151,29 @@ crate::learner_class! {
             Ok(d)
         }
 
+        /// Predictions (like ``predict``) whose local models use only the slopes of the
+        /// inputs where ``use_input`` (one bool per input) is true, the paper's "Test1" of
+        /// §4.2; the activations still use every input (Rust ``predict_with_inputs``). With
+        /// ``activations=True``, the model restricted to those inputs: the activations
+        /// ignore the others too (Rust ``predict_on_inputs``).
+        #[pyo3(signature = (x, use_input, *, activations = false))]
+        fn predict_with_inputs<'py>(
+            &self,
+            py: Python<'py>,
+            x: &Bound<'py, PyAny>,
+            use_input: Vec<bool>,
+            activations: bool,
+        ) -> PyResult<Bound<'py, PyAny>> {
+            let keep = use_input.as_slice();
+            crate::learner::predict_each(py, &self.model, x, |m, x, y| {
+                if activations {
+                    m.predict_on_inputs(x, keep, y)
+                } else {
+                    m.predict_with_inputs(x, keep, y)
+                }
+            })
+        }
+
         /// Centres of the receptive fields, shape (n_fields, n_in), in normalised input units.
         fn centers<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
             let n = self.model.n_in();

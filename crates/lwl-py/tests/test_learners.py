@@ -145,6 +145,26 @@ def test_rfwr_jacobian_matches_finite_differences(cross_train):
         np.testing.assert_allclose(jac[0], fd, rtol=1e-4, atol=1e-6)
 
 
+def _rfwr_eq4(m, fields, z, slopes=None, distance=None):
+    """Eq. 4 in numpy over ``fields()`` at normalised ``z``: inputs where ``slopes`` is false
+    are left out of the local models, where ``distance`` is false out of the activations."""
+    n_out = fields[0]["beta"].shape[1]
+    sums = {True: [np.zeros(n_out), 0.0], False: [np.zeros(n_out), 0.0]}  # trusted / all
+    for f in fields:
+        dx = z - f["center"]
+        dq = dx if distance is None else np.where(distance, dx, 0.0)
+        w = np.exp(-0.5 * dq @ f["D"] @ dq)
+        if w <= m.cutoff:
+            continue
+        ds = dx if slopes is None else np.where(slopes, dx, 0.0)
+        local = np.append(ds, 1.0) @ f["beta"]
+        for key in {False, f["trustworthy"]}:
+            sums[key][0] += w * local
+            sums[key][1] += w
+    num, den = sums[True] if sums[True][1] > 0 else sums[False]
+    return num / den if den > 0 else np.zeros(n_out)
+
+
 def test_rfwr_field_views_reproduce_predict(cross_train):
     """Eq. 4 evaluated in numpy over ``fields()`` gives ``predict`` (2 outputs, scaled inputs)."""
     x, y = cross_train
@@ -160,21 +180,27 @@ def test_rfwr_field_views_reproduce_predict(cross_train):
         assert f["beta"].shape == (3, 2) and f["ridge"].shape == (3,)
         assert f["trustworthy"] == (f["n_data"] >= 2 * (2 + 1))
     assert any(f["trustworthy"] for f in fields) and not all(f["trustworthy"] for f in fields)
-    for q in np.random.default_rng(3).uniform(-1, 1, size=(60, 2)):
-        z = q / norm
-        sums = {True: [np.zeros(2), 0.0], False: [np.zeros(2), 0.0]}  # trusted / all
-        for f in fields:
-            dx = z - f["center"]
-            w = np.exp(-0.5 * dx @ f["D"] @ dx)
-            if w <= m.cutoff:
-                continue
-            local = np.append(dx, 1.0) @ f["beta"]
-            for key in {False, f["trustworthy"]}:
-                sums[key][0] += w * local
-                sums[key][1] += w
-        num, den = sums[True] if sums[True][1] > 0 else sums[False]
-        expected = num / den if den > 0 else np.zeros(2)
-        np.testing.assert_allclose(m.predict(q), expected, rtol=1e-9, atol=1e-12)
+    qs = np.random.default_rng(3).uniform(-1, 1, size=(60, 2))
+    for q in qs:
+        np.testing.assert_allclose(m.predict(q), _rfwr_eq4(m, fields, q / norm),
+                                   rtol=1e-9, atol=1e-12)
+    # Masked predictions: the slopes of dropped inputs left out of the local models, and
+    # with ``activations=True`` their offsets left out of the distances too.
+    keep = [True, False]
+    for q in qs[:20]:
+        np.testing.assert_allclose(m.predict_with_inputs(q, keep),
+                                   _rfwr_eq4(m, fields, q / norm, slopes=keep),
+                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m.predict_with_inputs(q, keep, activations=True),
+                                   _rfwr_eq4(m, fields, q / norm, slopes=keep, distance=keep),
+                                   rtol=1e-9, atol=1e-12)
+    restricted = m.predict_with_inputs(qs, keep, activations=True)
+    np.testing.assert_array_equal(m.predict_with_inputs(qs, [True, True], activations=True),
+                                  m.predict(qs))
+    assert restricted.shape == (60, 2)
+    assert not np.allclose(restricted, m.predict_with_inputs(qs, keep))
+    with pytest.raises(ValueError):
+        m.predict_with_inputs(qs[0], [True])
     fields[0]["beta"][:] = 99.0
     assert not np.any(m.fields()[0]["beta"] == 99.0), "views must be copies"
 

@@ -208,6 +208,12 @@ class RFWR:
     def predict(
         self, x: _ArrayLike, return_conf: Literal[True], return_jacobian: Literal[True]
     ) -> tuple[_Array, _Array, _Array]: ...
+    def predict_with_inputs(
+        self, x: _ArrayLike, use_input: Sequence[bool], *, activations: bool = False
+    ) -> _Array:
+        """Like ``predict``, with the local models using only the slopes of the inputs where
+        ``use_input`` is true (§4.2's Test1); with ``activations=True`` the activations
+        ignore the other inputs too (the model restricted to the kept inputs)."""
     @property
     def n_in(self) -> int: ...
     @property
