@@ -64,6 +64,7 @@ impl PyLearner for Rfwr {
             ("init_d", init_d),
             ("init_alpha", Float(p.init_alpha)),
             ("penalty", Float(p.penalty)),
+            ("trace_penalty", Bool(p.trace_penalty)),
             ("w_gen", Float(p.w_gen)),
             ("w_prune", Float(p.w_prune)),
             ("init_lambda", Float(p.init_lambda)),

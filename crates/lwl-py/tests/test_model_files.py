@@ -127,7 +127,7 @@ def test_binary_and_json_hold_the_same_model(learner_name, data, tmp_path):
     assert (tmp_path / "m.lwl").read_bytes().startswith(b"LWLMODEL")
     doc = json.loads((tmp_path / "m.json").read_text())
     assert (doc["magic"], doc["format_version"], doc["algorithm"]) == (
-        "lwl-model", 3, ALGO[learner_name])
+        "lwl-model", 4, ALGO[learner_name])
     a, b = lwl.load(tmp_path / "m.lwl"), lwl.load(tmp_path / "m.json")
     assert a == b == m
     np.testing.assert_array_equal(a.predict(xt), b.predict(xt))

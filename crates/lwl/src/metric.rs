@@ -26,6 +26,40 @@ pub struct Metric {
     d: Vec<f64>,
 }
 
+/// A cost function's penalty on the metric, `γ P(D)`: the RFWR paper's `P = Σ_ij D_ij²`
+/// (eq. 12), or with `trace` the trace `P = tr D = Σ_kl M_kl²`. For a diagonal metric the
+/// trace costs the same however a given `Σ D_ii` is split between inputs, where eq. 12's sum
+/// of squares is smallest at an equal split.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Penalty {
+    /// `γ`.
+    pub gamma: f64,
+    /// Whether `P` is the trace (else eq. 12's sum of squares).
+    pub trace: bool,
+}
+
+impl Penalty {
+    /// Eq. 12's `γ Σ_ij D_ij²`.
+    pub fn squares(gamma: f64) -> Self {
+        Penalty { gamma, trace: false }
+    }
+
+    /// `P(D)` (without `γ`).
+    pub fn p(&self, m: &Metric) -> f64 {
+        if self.trace { m.trace() } else { m.sum_sq() }
+    }
+
+    /// `∂P/∂M` (without `γ`) for the learned entries, in the layout of [`Metric::m`].
+    pub fn dp_dm(&self, m: &Metric, out: &mut [f64]) {
+        if self.trace { m.dtrace_dm(out) } else { m.dsum_sq_dm(out) }
+    }
+
+    /// `∂²P/∂M_kl²` (without `γ`) for the learned entries.
+    pub fn d2p_dm2(&self, m: &Metric, out: &mut [f64]) {
+        if self.trace { m.d2trace_dm2(out) } else { m.d2sum_sq_dm2(out) }
+    }
+}
+
 impl Metric {
     /// A diagonal metric from the diagonal of `D` (all entries must be positive and finite).
     pub fn diagonal(d_diag: &[f64]) -> Result<Metric> {
@@ -266,6 +300,30 @@ impl Metric {
             .map(|i| if self.diag { self.m[i] } else { self.m[i * n + i] })
             .map(|v| 2.0 * v.abs().ln())
             .sum()
+    }
+
+    /// `tr D = Σ_kl M_kl²`.
+    pub fn trace(&self) -> f64 {
+        let n = self.n;
+        if self.diag { self.d.iter().sum() } else { (0..n).map(|i| self.d[i * n + i]).sum() }
+    }
+
+    /// `∂(tr D)/∂M_kl = 2 M_kl` for the learned entries, in the layout of [`Metric::m`].
+    pub fn dtrace_dm(&self, out: &mut [f64]) {
+        self.for_stored(out, |m| 2.0 * m);
+    }
+
+    /// `∂²(tr D)/∂M_kl² = 2` for the learned entries.
+    pub fn d2trace_dm2(&self, out: &mut [f64]) {
+        self.for_stored(out, |_| 2.0);
+    }
+
+    /// `out[idx] = f(M[idx])` for the learned entries, 0 for the others.
+    fn for_stored(&self, out: &mut [f64], f: impl Fn(f64) -> f64) {
+        let n = self.n;
+        for (idx, (o, &m)) in out.iter_mut().zip(&self.m).enumerate() {
+            *o = if self.diag || idx % n >= idx / n { f(m) } else { 0.0 };
+        }
     }
 
     /// `Σ_ij D_ij²`, the penalty of the cost functions.
@@ -523,7 +581,8 @@ mod tests {
 
     #[test]
     fn gradients_match_finite_differences() {
-        for diag in [true, false] {
+        for (diag, trace) in [(true, false), (false, false), (true, true), (false, true)] {
+            let pen = Penalty { gamma: 1.0, trace };
             let n = 3;
             let base =
                 if diag { Metric::diagonal(&[1.5, 0.7, 2.2]).unwrap() } else { random_full(n, 5) };
@@ -531,8 +590,8 @@ mod tests {
             let len = base.storage_len();
             let (mut g_pen, mut h_pen, mut g_q, mut mdx) =
                 (vec![0.0; len], vec![0.0; len], vec![0.0; len], [0.0; 3]);
-            base.dsum_sq_dm(&mut g_pen);
-            base.d2sum_sq_dm2(&mut h_pen);
+            pen.dp_dm(&base, &mut g_pen);
+            pen.d2p_dm2(&base, &mut h_pen);
             base.m_times(&dx, &mut mdx);
             base.dq_dm(&dx, &mdx, &mut g_q);
             for idx in 0..len {
@@ -544,7 +603,7 @@ mod tests {
                     let mut m = base.clone();
                     m.m_mut()[idx] += delta;
                     m.refresh_d();
-                    (m.sum_sq(), m.quad(&dx))
+                    (pen.p(&m), m.quad(&dx))
                 };
                 let (p1, q1) = eval(h);
                 let (p0, q0) = eval(-h);

@@ -247,7 +247,7 @@ fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
     train(params, 0, 400, &mut model);
     let json = String::from_utf8(file_of(model).to_bytes(Encoding::Json).unwrap()).unwrap();
     let old = json
-        .replacen("\"format_version\":3", "\"format_version\":1", 1)
+        .replacen("\"format_version\":4", "\"format_version\":1", 1)
         .replacen("\"bounded_steps\":false,", "", 1)
         .replacen("\"reference_steps\":false,", "", 1);
     assert!(old.contains("\"format_version\":1") && !old.contains("bounded_steps"));
@@ -273,7 +273,8 @@ fn version_2_rfwr_json_loads_undamped_and_its_binary_is_refused_by_name() {
     let file = other_file(model);
     let json = String::from_utf8(file.to_bytes(Encoding::Json).unwrap()).unwrap();
     let stripped = without_e_fit(&json.replacen("\"transient_damping\":false,", "", 1));
-    let old = stripped.replacen("\"format_version\":3", "\"format_version\":2", 1);
+    let stripped = stripped.replacen("\"trace_penalty\":false,", "", 1);
+    let old = stripped.replacen("\"format_version\":4", "\"format_version\":2", 1);
     assert!(!old.contains("transient_damping") && !old.contains("e_fit"));
     let (mut loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
     let Model::Rfwr(m) = &loaded.model else { unreachable!() };
@@ -291,6 +292,39 @@ fn version_2_rfwr_json_loads_undamped_and_its_binary_is_refused_by_name() {
     assert!(r.contains("binary format version 2") && r.contains("rfwr"), "{r}");
     let mut lwpr_bin = valid(Encoding::Binary);
     lwpr_bin[8..12].copy_from_slice(&2u32.to_le_bytes());
+    assert!(ModelFile::from_bytes(&lwpr_bin).is_ok());
+}
+
+/// Version 3 (before RFWR's `trace_penalty`): an RFWR JSON file loads with eq. 12's penalty
+/// and goes on learning as before; its binary files are refused by name, while LWPR's
+/// version-3 binary files still load.
+#[test]
+fn version_3_rfwr_json_loads_with_eq12s_penalty_and_its_binary_is_refused_by_name() {
+    let params = RfwrParams::new(2, 2).init_d(25.0).seed(3);
+    let mut model = Model::Rfwr(params.build().unwrap());
+    teach(&mut model, 0, 1500, false);
+    let file = other_file(model);
+    let json = String::from_utf8(file.to_bytes(Encoding::Json).unwrap()).unwrap();
+    let old = json.replacen("\"trace_penalty\":false,", "", 1).replacen(
+        "\"format_version\":4",
+        "\"format_version\":3",
+        1,
+    );
+    assert!(!old.contains("trace_penalty") && old.contains("\"format_version\":3"));
+    let (mut loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
+    let Model::Rfwr(m) = &loaded.model else { unreachable!() };
+    assert!(!m.params().trace_penalty);
+    let mut original = file;
+    assert_eq!(
+        teach(&mut loaded.model, 1500, 300, false),
+        teach(&mut original.model, 1500, 300, false)
+    );
+    let mut bin = original.to_bytes(Encoding::Binary).unwrap();
+    bin[8..12].copy_from_slice(&3u32.to_le_bytes());
+    let r = reason(&bin);
+    assert!(r.contains("binary format version 3") && r.contains("rfwr"), "{r}");
+    let mut lwpr_bin = valid(Encoding::Binary);
+    lwpr_bin[8..12].copy_from_slice(&3u32.to_le_bytes());
     assert!(ModelFile::from_bytes(&lwpr_bin).is_ok());
 }
 
@@ -313,8 +347,8 @@ fn damaged_json_files_are_rejected() {
     let json = String::from_utf8(valid(Encoding::Json)).unwrap();
     for (from, to, expect) in [
         ("\"lwl-model\"", "\"lwl-modem\"", "magic"),
-        ("\"format_version\":3", "\"format_version\":4", "version"),
-        ("\"format_version\":3", "\"format_version\":0", "version"),
+        ("\"format_version\":4", "\"format_version\":5", "version"),
+        ("\"format_version\":4", "\"format_version\":0", "version"),
         ("\"algorithm\":\"lwpr\"", "\"algorithm\":\"lwpq\"", "unknown algorithm"),
         ("\"w_gen\":0.2", "\"w_gen\":1.2", "w_gen"),
         ("\"input_names\":[\"a\",\"b\"]", "\"input_names\":[\"a\"]", "names"),

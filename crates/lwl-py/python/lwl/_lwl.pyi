@@ -135,6 +135,7 @@ class RFWR:
     init_d: Union[float, list[float], list[list[float]]]
     init_alpha: float
     penalty: float
+    trace_penalty: bool
     w_gen: float
     w_prune: float
     init_lambda: float
@@ -166,6 +167,7 @@ class RFWR:
         init_d: Union[float, Sequence[float], Sequence[Sequence[float]], _ArrayLike] = ...,
         init_alpha: float = ...,
         penalty: float = ...,
+        trace_penalty: bool = ...,
         w_gen: float = ...,
         w_prune: float = ...,
         init_lambda: float = ...,

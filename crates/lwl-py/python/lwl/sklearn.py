@@ -254,6 +254,7 @@ class RFWRRegressor(_IncrementalRegressor):
         init_d: Union[float, Sequence[float], None] = 25.0,
         init_alpha: float = 1000.0,
         penalty: float = 1e-7,
+        trace_penalty: bool = False,
         w_gen: float = 0.1,
         w_prune: float = 0.9,
         init_lambda: float = 0.995,
@@ -284,6 +285,7 @@ class RFWRRegressor(_IncrementalRegressor):
         self.init_d = init_d
         self.init_alpha = init_alpha
         self.penalty = penalty
+        self.trace_penalty = trace_penalty
         self.w_gen = w_gen
         self.w_prune = w_prune
         self.init_lambda = init_lambda

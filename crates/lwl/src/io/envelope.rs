@@ -33,11 +33,12 @@ pub const BINARY_MAGIC: &[u8; 8] = b"LWLMODEL";
 /// Version 2 added parameters (`cv_folds` of LWR/LWPLS, `reference_steps` and
 /// `bounded_steps` of LWPR); version 3 added RFWR's `transient_damping` parameter and its
 /// fields' `e_fit` trace (absent, they read `false` and 0: the model goes on learning as the
-/// build that wrote it did). JSON names its members, so older JSON files still load; the
-/// binary encoding is positional, so a binary file older than its learner's layout
-/// ([`Persist::OLDEST_BINARY`]: 2 for LWPR, LWR and LWPLS, 3 for RFWR) cannot be read and is
+/// build that wrote it did); version 4 added RFWR's `trace_penalty` (absent: `false`, eq.
+/// 12's penalty, the only one before). JSON names its members, so older JSON files still
+/// load; the binary encoding is positional, so a binary file older than its learner's layout
+/// ([`Persist::OLDEST_BINARY`]: 2 for LWPR, LWR and LWPLS, 4 for RFWR) cannot be read and is
 /// refused with a message that says so.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 /// The oldest JSON format version this build reads.
 const OLDEST_JSON_VERSION: u32 = 1;
 /// The oldest binary format version any learner's layout is still read from.

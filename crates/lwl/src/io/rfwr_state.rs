@@ -51,8 +51,9 @@ fn check_dimensions(p: &RfwrParams, file_len: usize) -> Result<()> {
 
 impl Persist for Rfwr {
     const ALGORITHM: &'static str = "rfwr";
-    /// Version 3 added `transient_damping` and the fields' `e_fit`.
-    const OLDEST_BINARY: u32 = 3;
+    /// Version 3 added `transient_damping` and the fields' `e_fit`, version 4
+    /// `trace_penalty`.
+    const OLDEST_BINARY: u32 = 4;
     type Params = RfwrParams;
     type ParamsRef<'a> = &'a RfwrParams;
     type StateRef<'a> = RfwrStateRef<'a>;

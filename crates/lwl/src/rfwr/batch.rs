@@ -17,7 +17,7 @@
 
 use crate::error::{Error, Result};
 use crate::kernel::Kernel;
-use crate::metric::Metric;
+use crate::metric::{Metric, Penalty};
 
 /// One field's batch problem: centre, metric, kernel, ridge, penalty and data.
 #[derive(Debug, Clone)]
@@ -30,8 +30,8 @@ pub struct BatchProblem<'a> {
     pub kernel: Kernel,
     /// Ridge `r` for the `n + 1` entries of `x̃` (constant last).
     pub ridge: &'a [f64],
-    /// Penalty `γ`.
-    pub penalty: f64,
+    /// Penalty `γ P(D)`.
+    pub penalty: Penalty,
     /// Inputs, row-major with `n` columns.
     pub x: &'a [f64],
     /// Outputs, row-major with `m` columns.
@@ -154,7 +154,7 @@ impl BatchProblem<'_> {
 
     /// The penalised cost of eq. 12.
     pub fn cost(&self) -> Result<f64> {
-        Ok(self.loo_cost()? + self.penalty * self.metric.sum_sq())
+        Ok(self.loo_cost()? + self.penalty.gamma * self.penalty.p(self.metric))
     }
 
     /// The traces `H` and `R` of the module docs for the full fit.
@@ -232,10 +232,10 @@ impl BatchProblem<'_> {
             }
         }
         let mut pen = vec![0.0; len];
-        self.metric.dsum_sq_dm(&mut pen);
+        self.penalty.dp_dm(self.metric, &mut pen);
         for idx in 0..len {
             if self.metric.is_learned(idx) {
-                g_m[idx] += self.penalty * pen[idx];
+                g_m[idx] += self.penalty.gamma * pen[idx];
             }
         }
         let mut g_r = vec![0.0; n1];

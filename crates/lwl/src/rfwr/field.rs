@@ -5,7 +5,7 @@
 //! Layout: `x̃ = ((x - c)ᵀ, 1)ᵀ` has `n1 = n + 1` entries, the constant last. `β` and `H`
 //! are `n1 × m` row-major (`β[i*m + j]`), `P` and `R` are `n1 × n1` row-major.
 
-use crate::metric::Metric;
+use crate::metric::{Metric, Penalty};
 use serde::{Deserialize, Serialize};
 
 /// State of one receptive field.
@@ -151,9 +151,9 @@ impl Field {
     }
 
     /// Bias-adjusted weighted mean squared error (eq. 19); `None` before the traces start.
-    pub fn wmse(&self, penalty: f64) -> Option<f64> {
+    pub fn wmse(&self, penalty: Penalty) -> Option<f64> {
         (self.traces_on && self.w_sum > 0.0)
-            .then(|| self.e_sum() / self.w_sum - penalty * self.metric.sum_sq())
+            .then(|| self.e_sum() / self.w_sum - penalty.gamma * penalty.p(&self.metric))
     }
 
     /// Writes `x̃ = ((x - c)ᵀ, 1)ᵀ` into `xt`.

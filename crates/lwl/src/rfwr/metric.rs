@@ -31,6 +31,7 @@
 
 use super::field::{Field, StepInfo};
 use crate::kernel::Kernel;
+use crate::metric::Penalty;
 
 /// Scratch for the gradient of one field (lengths: `n`, `n`, and the metric's storage).
 #[derive(Debug, Clone, Default)]
@@ -84,7 +85,7 @@ pub(crate) fn weight_sensitivity(field: &Field, s: &Sample<'_>) -> (f64, f64) {
 pub(crate) fn metric_gradient(
     field: &Field,
     kernel: Kernel,
-    penalty: f64,
+    pen: Penalty,
     s: &Sample<'_>,
     second: bool,
     gs: &mut GradScratch,
@@ -95,10 +96,11 @@ pub(crate) fn metric_gradient(
     let k2 = kernel.d2weight_dq2(s.q, s.w);
     metric.m_times(s.dx, &mut gs.mdx);
     metric.dq_dm(s.dx, &gs.mdx, &mut gs.dq);
-    metric.dsum_sq_dm(&mut gs.pen);
+    pen.dp_dm(metric, &mut gs.pen);
     if second {
-        metric.d2sum_sq_dm2(&mut gs.pen2);
+        pen.d2p_dm2(metric, &mut gs.pen2);
     }
+    let penalty = pen.gamma;
     let w_sum = field.w_sum;
     let share = s.w / w_sum;
     let pen_dw = penalty * (w_sum - s.w) / (w_sum * w_sum);

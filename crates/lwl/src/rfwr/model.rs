@@ -336,7 +336,7 @@ impl Rfwr {
     /// used to own. Measured: `rfwr-shift` ratio 1.28 → 0.81, cross mean 0.0262 → 0.0259
     /// (docs/rfwr.md).
     fn reinit_outliers(&mut self) {
-        let penalty = self.params.penalty;
+        let penalty = self.params.penalty_term();
         let mature = self.min_samples;
         let (mut count, mut sum, mut sum2) = (0usize, 0.0, 0.0);
         for f in self.fields.iter().filter(|f| f.w_sum >= mature) {
@@ -719,7 +719,7 @@ fn update_field(
                 *r = keep * e;
             }
             let sample = Sample { dx: &s.dx, q, w, u: &s.u, resid: &s.resid, info };
-            metric_gradient(field, p.kernel, p.penalty, &sample, p.meta, &mut s.grad);
+            metric_gradient(field, p.kernel, p.penalty_term(), &sample, p.meta, &mut s.grad);
             s.m_old.copy_from_slice(field.metric.m());
             let damping = if p.transient_damping { field.transient() } else { 1.0 };
             step_metric(field, &s.grad, p.meta.then_some(p.meta_rate), damping);

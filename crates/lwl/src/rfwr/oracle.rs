@@ -24,7 +24,7 @@ use super::batch::BatchProblem;
 use super::minimise::{Best, coordinate_search, grid2, nelder_mead};
 use crate::error::{Result, check_len};
 use crate::kernel::Kernel;
-use crate::metric::Metric;
+use crate::metric::{Metric, Penalty};
 use rayon::prelude::*;
 
 /// Search settings of [`batch_oracle`].
@@ -97,7 +97,7 @@ pub struct FieldCost<'a> {
     y: &'a [f64],
     m: usize,
     kernel: Kernel,
-    penalty: f64,
+    penalty: Penalty,
     cutoff: f64,
 }
 
@@ -111,7 +111,7 @@ impl<'a> FieldCost<'a> {
         y: &'a [f64],
         m: usize,
         kernel: Kernel,
-        penalty: f64,
+        penalty: Penalty,
         cutoff: f64,
     ) -> Self {
         FieldCost { c, ridge, x, y, m, kernel, penalty, cutoff }
@@ -244,8 +244,16 @@ pub fn batch_oracle(model: &Rfwr, x: &[f64], y: &[f64], opts: &OracleOptions) ->
         .fields
         .par_iter()
         .map(|field| {
-            let fc =
-                FieldCost::new(&field.c, &field.ridge, &xn, &yn, m, p.kernel, p.penalty, p.cutoff);
+            let fc = FieldCost::new(
+                &field.c,
+                &field.ridge,
+                &xn,
+                &yn,
+                m,
+                p.kernel,
+                p.penalty_term(),
+                p.cutoff,
+            );
             let trained: Vec<f64> = (0..n).map(|i| field.metric.d_at(i, i).ln()).collect();
             let metric = minimise_field(&fc, &[trained, d_def.clone()], opts);
             let (xs, ys) = fc.active_rows(&metric);

@@ -5,7 +5,7 @@ use super::RfwrParams;
 use super::batch::invert;
 use super::oracle::{FieldCost, OracleOptions, batch_oracle, minimise_field};
 use crate::kernel::Kernel;
-use crate::metric::Metric;
+use crate::metric::{Metric, Penalty};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -82,7 +82,16 @@ fn oracle_cost_equals_explicit_leave_one_out_refits_over_the_active_rows() {
     let (gamma, cutoff) = (1e-4, 0.05);
     for d in [[4.0, 9.0], [25.0, 2.0], [0.5, 60.0]] {
         let metric = Metric::diagonal(&d).unwrap();
-        let fc = FieldCost::new(&c, &ridge, &x, &y, 1, Kernel::Gaussian, gamma, cutoff);
+        let fc = FieldCost::new(
+            &c,
+            &ridge,
+            &x,
+            &y,
+            1,
+            Kernel::Gaussian,
+            Penalty::squares(gamma),
+            cutoff,
+        );
         let got = fc.cost(&metric);
         let rows = active(&x, &y, &c, &d, cutoff);
         let want = explicit_cost(&rows, &ridge, &d, gamma);
@@ -101,7 +110,8 @@ fn oracle_search_reaches_the_brute_force_minimum() {
     let ridge = [1e-3; 3];
     let opts = OracleOptions::default();
     for c in [[0.5, 0.0], [0.0, 0.6], [-0.7, -0.7]] {
-        let fc = FieldCost::new(&c, &ridge, &x, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+        let fc =
+            FieldCost::new(&c, &ridge, &x, &y, 1, Kernel::Gaussian, Penalty::squares(1e-7), 0.001);
         let start = vec![25f64.ln(); 2];
         let found = fc.cost(&minimise_field(&fc, &[start.clone(), start], &opts));
         let mut brute = f64::INFINITY;
@@ -119,7 +129,7 @@ fn oracle_search_reaches_the_brute_force_minimum() {
     let (x, y) = cross_data(3, 300, 6);
     let ridge = [1e-3; 4];
     let c = [0.5, 0.0, 0.1];
-    let fc = FieldCost::new(&c, &ridge, &x, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+    let fc = FieldCost::new(&c, &ridge, &x, &y, 1, Kernel::Gaussian, Penalty::squares(1e-7), 0.001);
     let found = fc.cost(&minimise_field(&fc, &[vec![25f64.ln(); 3]], &opts));
     let mut brute = f64::INFINITY;
     let grid: Vec<f64> = (0..=20).map(|k| opts.log_d_lo + 0.5 * k as f64).collect();
@@ -165,7 +175,8 @@ fn oracle_model_holds_the_batch_fit_of_each_field() {
         }
         let w_sum: f64 = rows.iter().map(|r| r.2).sum();
         assert!((field.n_data - w_sum).abs() < 1e-9 * w_sum);
-        let fc = FieldCost::new(&field.c, &field.ridge, &x, &y, 1, p.kernel, p.penalty, p.cutoff);
+        let fc =
+            FieldCost::new(&field.c, &field.ridge, &x, &y, 1, p.kernel, p.penalty_term(), p.cutoff);
         assert!((fc.cost(&field.metric) - info.cost).abs() < 1e-12 * info.cost);
     }
     // The data must match the model's dimensions.
@@ -192,10 +203,28 @@ fn eq_12_prefers_splitting_the_metric_between_an_input_and_its_noisy_copy() {
     }
     let opts = OracleOptions { step: 0.5, ..OracleOptions::default() };
     let c5 = [0.3, 0.0, 0.1, 0.0, 0.3];
-    let fc5 = FieldCost::new(&c5, &[0.25; 6], &x5, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+    let fc5 = FieldCost::new(
+        &c5,
+        &[0.25; 6],
+        &x5,
+        &y,
+        1,
+        Kernel::Gaussian,
+        Penalty::squares(1e-7),
+        0.001,
+    );
     let m5 = minimise_field(&fc5, &[vec![25f64.ln(); 5]], &opts);
     let (j5, d5) = (fc5.cost(&m5), m5.d().to_vec());
-    let fc4 = FieldCost::new(&c5[..4], &[0.25; 5], &x4, &y, 1, Kernel::Gaussian, 1e-7, 0.001);
+    let fc4 = FieldCost::new(
+        &c5[..4],
+        &[0.25; 5],
+        &x4,
+        &y,
+        1,
+        Kernel::Gaussian,
+        Penalty::squares(1e-7),
+        0.001,
+    );
     let merged = vec![(d5[0] + d5[4]).ln(), d5[1].ln(), d5[2].ln(), d5[3].ln()];
     let m4 = minimise_field(&fc4, &[merged, vec![25f64.ln(); 4]], &opts);
     let j4 = fc4.cost(&m4);

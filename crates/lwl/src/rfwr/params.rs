@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 /// | `init_d` | 25 | initial `D_def`: one value (`d·I`), `n` values (diagonal) or `n²` (full, row-major) |
 /// | `init_alpha` | 1000 | learning rate of `M` (initial rate when `meta` is on) |
 /// | `penalty` | 1e-7 | `γ` of eq. 12 |
+/// | `trace_penalty` | false | penalise `γ tr D` instead of eq. 12's `γ Σ_ij D_ij²` ([`crate::metric::Penalty`]; not the paper's) |
 /// | `w_gen` | 0.1 | create a field when no activation exceeds this |
 /// | `w_prune` | 0.9 | prune when two activations exceed this |
 /// | `init_lambda`, `final_lambda`, `tau_lambda` | 0.995, 0.99999, 0.9999 | forgetting schedule `λ ← τλ + λ_f(1-τ)` |
@@ -53,6 +54,10 @@ pub struct RfwrParams {
     pub init_alpha: f64,
     /// Penalty `γ`.
     pub penalty: f64,
+    /// Penalise `γ tr D` instead of eq. 12's `γ Σ_ij D_ij²`. Absent in files of format
+    /// version 3 and earlier, which then read `false`.
+    #[serde(default)]
+    pub trace_penalty: bool,
     /// Creation threshold.
     pub w_gen: f64,
     /// Pruning threshold.
@@ -106,6 +111,7 @@ const KEYS: &[&str] = &[
     "init_d",
     "init_alpha",
     "penalty",
+    "trace_penalty",
     "w_gen",
     "w_prune",
     "init_lambda",
@@ -145,6 +151,7 @@ impl RfwrParams {
             init_d: vec![25.0],
             init_alpha: 1000.0,
             penalty: 1e-7,
+            trace_penalty: false,
             w_gen: 0.1,
             w_prune: 0.9,
             init_lambda: 0.995,
@@ -237,6 +244,8 @@ impl RfwrParams {
         max_growth: f64,
         /// Transient damping of the metric steps.
         transient_damping: bool,
+        /// Penalise `γ tr D` instead of eq. 12's `γ Σ_ij D_ij²`.
+        trace_penalty: bool,
         /// Kernel.
         kernel: Kernel,
         /// Activation cutoff.
@@ -372,6 +381,11 @@ impl RfwrParams {
         )
     }
 
+    /// The metric penalty of the cost (eq. 12, or the trace with `trace_penalty`).
+    pub(crate) fn penalty_term(&self) -> crate::metric::Penalty {
+        crate::metric::Penalty { gamma: self.penalty, trace: self.trace_penalty }
+    }
+
     /// Effective samples before traces and metric learning start.
     pub(crate) fn min_samples_value(&self) -> f64 {
         if self.min_samples > 0.0 { self.min_samples } else { (self.n_in + 1) as f64 }
@@ -385,6 +399,7 @@ impl ParamText for RfwrParams {
             "init_d" => self.init_d = f64_list(key, value)?,
             "init_alpha" => self.init_alpha = f64_value(key, value)?,
             "penalty" => self.penalty = f64_value(key, value)?,
+            "trace_penalty" => self.trace_penalty = bool_value(key, value)?,
             "w_gen" => self.w_gen = f64_value(key, value)?,
             "w_prune" => self.w_prune = f64_value(key, value)?,
             "init_lambda" => self.init_lambda = f64_value(key, value)?,

@@ -7,7 +7,7 @@ use super::{Prediction, Rfwr, RfwrParams};
 use crate::error::Error;
 use crate::kernel::Kernel;
 use crate::learner::ParamText;
-use crate::metric::Metric;
+use crate::metric::{Metric, Penalty};
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -208,7 +208,7 @@ fn closed_form_leave_one_out_equals_refits() {
             metric: &metric,
             kernel: Kernel::Gaussian,
             ridge: &ridge,
-            penalty: 0.0,
+            penalty: Penalty::squares(0.0),
             x: &x,
             y: &y,
             m,
@@ -234,31 +234,25 @@ fn random_upper(n: usize, seed: u64) -> Metric {
 
 #[test]
 fn batch_gradients_match_finite_differences() {
-    for (n, m, diag, kernel) in [
-        (2, 1, false, Kernel::Gaussian),
-        (3, 2, false, Kernel::Gaussian),
-        (2, 2, true, Kernel::Gaussian),
-        (2, 1, false, Kernel::BiSquare),
+    for (n, m, diag, kernel, trace) in [
+        (2, 1, false, Kernel::Gaussian, false),
+        (3, 2, false, Kernel::Gaussian, false),
+        (2, 2, true, Kernel::Gaussian, false),
+        (2, 1, false, Kernel::BiSquare, false),
+        (3, 2, false, Kernel::Gaussian, true),
+        (2, 2, true, Kernel::Gaussian, true),
     ] {
+        // A penalty large enough to matter in the gradient (`γ tr D` is smaller than ΣD²).
+        let penalty = Penalty { gamma: if trace { 1e-2 } else { 1e-3 }, trace };
         let (x, y) = data(n, m, 30, 11 + n as u64);
         let c = vec![0.05; n];
         let base = if diag { Metric::diagonal(&vec![1.7; n]).unwrap() } else { random_upper(n, 3) };
         let ridge: Vec<f64> = (0..=n).map(|i| 0.2 + 0.1 * i as f64).collect();
         let cost = |metric: &Metric, ridge: &[f64]| {
-            BatchProblem { c: &c, metric, kernel, ridge, penalty: 1e-3, x: &x, y: &y, m }
-                .cost()
-                .unwrap()
+            BatchProblem { c: &c, metric, kernel, ridge, penalty, x: &x, y: &y, m }.cost().unwrap()
         };
-        let prob = BatchProblem {
-            c: &c,
-            metric: &base,
-            kernel,
-            ridge: &ridge,
-            penalty: 1e-3,
-            x: &x,
-            y: &y,
-            m,
-        };
+        let prob =
+            BatchProblem { c: &c, metric: &base, kernel, ridge: &ridge, penalty, x: &x, y: &y, m };
         let (g_m, g_r) = prob.gradient().unwrap();
         let h = 1e-6;
         for idx in 0..base.storage_len() {
@@ -323,7 +317,7 @@ fn sample_derivatives(
     x: &[f64],
     y: &[f64],
     kernel: Kernel,
-    penalty: f64,
+    penalty: Penalty,
 ) -> (Vec<f64>, Vec<f64>, f64, f64) {
     let (n, m) = (x.len(), y.len());
     let mut f = field.clone();
@@ -346,9 +340,13 @@ fn sample_derivatives(
 
 #[test]
 fn sample_gradient_pieces_match_finite_differences() {
-    for (diag, kernel) in
-        [(false, Kernel::Gaussian), (true, Kernel::Gaussian), (false, Kernel::BiSquare)]
-    {
+    for (diag, kernel, trace) in [
+        (false, Kernel::Gaussian, false),
+        (true, Kernel::Gaussian, false),
+        (false, Kernel::BiSquare, false),
+        (false, Kernel::Gaussian, true),
+        (true, Kernel::Gaussian, true),
+    ] {
         let n = 3;
         let metric =
             if diag { Metric::diagonal(&[0.8, 1.2, 0.5]).unwrap() } else { random_upper(n, 8) };
@@ -363,7 +361,7 @@ fn sample_gradient_pieces_match_finite_differences() {
             metric
         };
         let (field, x, y) = warm_field(n, 2, metric.clone(), 80, 21);
-        let penalty = 1e-3;
+        let penalty = Penalty { gamma: 1e-3, trace };
         let (grad, grad2, _, g) = sample_derivatives(&field, &metric, &x, &y, kernel, penalty);
         let h = 1e-5;
         let xt = tilde(&x, &field.c);
@@ -382,10 +380,10 @@ fn sample_gradient_pieces_match_finite_differences() {
             // (W is the trace after the sample).
             let wq = |mm: &Metric| kernel.weight(mm.quad(&xt[..n]));
             let dw = (wq(&mp) - wq(&mn)) / (2.0 * h);
-            let dpen = (mp.sum_sq() - mn.sum_sq()) / (2.0 * h);
+            let dpen = (penalty.p(&mp) - penalty.p(&mn)) / (2.0 * h);
             let w = wq(&metric);
             let w_sum = 0.995 * field.w_sum + w;
-            let expected = dw * g + w / w_sum * penalty * dpen;
+            let expected = dw * g + w / w_sum * penalty.gamma * dpen;
             assert!((expected - grad[idx]).abs() < 1e-6 * (1.0 + expected.abs()), "grad {idx}");
             // ∂²J/∂M_kl²: differences of the whole per-sample gradient.
             let gp = sample_derivatives(&field, &mp, &x, &y, kernel, penalty).0[idx];
@@ -393,7 +391,7 @@ fn sample_gradient_pieces_match_finite_differences() {
             let fd2 = (gp - gn) / (2.0 * h);
             assert!(
                 (fd2 - grad2[idx]).abs() < 1e-4 * (1.0 + fd2.abs()),
-                "{diag} {kernel:?} grad2 {idx}: {fd2} vs {}",
+                "{diag} {kernel:?} trace {trace} grad2 {idx}: {fd2} vs {}",
                 grad2[idx]
             );
         }
@@ -446,7 +444,7 @@ fn incremental_gradient_points_where_the_batch_gradient_points() {
         metric: &metric,
         kernel: Kernel::Gaussian,
         ridge: &ridge,
-        penalty: 1e-7,
+        penalty: Penalty::squares(1e-7),
         x: &x[..8000],
         y: &y[..4000],
         m: 1,
@@ -471,7 +469,7 @@ fn incremental_gradient_points_where_the_batch_gradient_points() {
         }
         b.resid[0] = (1.0 - info.h) * b.e[0];
         let s = Sample { dx: &b.xt[..2], q, w, u: &b.u, resid: &b.resid, info };
-        metric_gradient(&f, Kernel::Gaussian, 1e-7, &s, false, &mut gs);
+        metric_gradient(&f, Kernel::Gaussian, Penalty::squares(1e-7), &s, false, &mut gs);
         for k in 0..4 {
             mean[k] += gs.grad[k];
         }
@@ -842,7 +840,8 @@ fn parameters_are_validated_in_one_place() {
     for key in p.keys() {
         let value = match *key {
             "kernel" => "gaussian",
-            "diag_only" | "meta" | "update_d" | "update_ridge" | "transient_damping" => "false",
+            "diag_only" | "meta" | "update_d" | "update_ridge" | "transient_damping"
+            | "trace_penalty" => "false",
             "seed" => "3",
             _ => "0.5",
         };
@@ -991,7 +990,7 @@ proptest! {
         let ridge = [0.1, 0.1, 0.1];
         let prob = BatchProblem {
             c: &[0.0, 0.0], metric: &metric, kernel: Kernel::Gaussian, ridge: &ridge,
-            penalty: 0.0, x: &x, y: &y, m: 1,
+            penalty: Penalty::squares(0.0), x: &x, y: &y, m: 1,
         };
         let closed = prob.loo_cost().unwrap();
         let refits = prob.loo_cost_by_refits().unwrap();
@@ -1058,7 +1057,7 @@ fn incremental_ridge_gradient_agrees_with_the_batch_gradient_once_the_model_is_d
             metric: &f.metric,
             kernel: Kernel::Gaussian,
             ridge,
-            penalty: 0.0,
+            penalty: Penalty::squares(0.0),
             x,
             y,
             m: 1,
@@ -1097,7 +1096,7 @@ fn paper_default_metric_sits_between_two_basins_on_the_narrow_ridge() {
             metric: &metric,
             kernel: Kernel::Gaussian,
             ridge: &[1e-3; 3],
-            penalty: 1e-7,
+            penalty: Penalty::squares(1e-7),
             x: &x,
             y: &y,
             m: 1,
