@@ -261,71 +261,73 @@ fn version_1_json_loads_and_version_1_binary_is_refused_by_name() {
     assert!(r.contains("binary format version 1") && r.contains("earlier lwl"), "{r}");
 }
 
-/// Version 2 (before RFWR's `transient_damping` and `e_fit`): an RFWR JSON file loads with
-/// the damping off and `e_fit = 0`, so the model goes on learning exactly as that build's
-/// did; its binary files are refused by name, while the binary layouts of the other
-/// learners did not change and version-2 files of theirs still load.
-#[test]
-fn version_2_rfwr_json_loads_undamped_and_its_binary_is_refused_by_name() {
-    let params = RfwrParams::new(2, 2).init_d(25.0).seed(7).transient_damping(false);
+/// An RFWR file of format `version`, written by `old_json` from the current JSON text of a
+/// model built from `params`: it loads, `check` holds for the loaded model, and it goes on
+/// learning as the original does. Its binary files are refused by name, while the binary
+/// layouts of the other learners did not change and their files of `version` still load.
+fn old_rfwr_json_loads_and_its_binary_is_refused(
+    params: RfwrParams,
+    version: u32,
+    old_json: impl Fn(&str) -> String,
+    check: impl Fn(&lwl::rfwr::Rfwr),
+) {
     let mut model = Model::Rfwr(params.build().unwrap());
     teach(&mut model, 0, 1500, false);
     let file = other_file(model);
     let json = String::from_utf8(file.to_bytes(Encoding::Json).unwrap()).unwrap();
-    let stripped = without_e_fit(&json.replacen("\"transient_damping\":false,", "", 1));
-    let stripped = stripped.replacen("\"trace_penalty\":false,", "", 1);
-    let old = stripped.replacen("\"format_version\":4", "\"format_version\":2", 1);
-    assert!(!old.contains("transient_damping") && !old.contains("e_fit"));
+    let old = old_json(&json).replacen(
+        &format!("\"format_version\":{}", lwl::io::FORMAT_VERSION),
+        &format!("\"format_version\":{version}"),
+        1,
+    );
+    assert!(old.contains(&format!("\"format_version\":{version}")));
     let (mut loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
     let Model::Rfwr(m) = &loaded.model else { unreachable!() };
-    assert!(!m.params().transient_damping);
-    assert!(m.fields().iter().all(|f| f.e_fit == 0.0));
-    // It continues as the undamped original would (the damping ignores `e_fit`).
+    check(m);
     let mut original = file;
     assert_eq!(
         teach(&mut loaded.model, 1500, 300, false),
         teach(&mut original.model, 1500, 300, false)
     );
     let mut bin = original.to_bytes(Encoding::Binary).unwrap();
-    bin[8..12].copy_from_slice(&2u32.to_le_bytes());
+    bin[8..12].copy_from_slice(&version.to_le_bytes());
     let r = reason(&bin);
-    assert!(r.contains("binary format version 2") && r.contains("rfwr"), "{r}");
+    assert!(r.contains(&format!("binary format version {version}")) && r.contains("rfwr"), "{r}");
     let mut lwpr_bin = valid(Encoding::Binary);
-    lwpr_bin[8..12].copy_from_slice(&2u32.to_le_bytes());
+    lwpr_bin[8..12].copy_from_slice(&version.to_le_bytes());
     assert!(ModelFile::from_bytes(&lwpr_bin).is_ok());
 }
 
-/// Version 3 (before RFWR's `trace_penalty`): an RFWR JSON file loads with eq. 12's penalty
-/// and goes on learning as before; its binary files are refused by name, while LWPR's
-/// version-3 binary files still load.
+/// Version 2 (before RFWR's `transient_damping` and `e_fit`): an RFWR JSON file loads with
+/// the damping off and `e_fit = 0`, so the model goes on learning exactly as that build's
+/// did (the damping ignores `e_fit`).
+#[test]
+fn version_2_rfwr_json_loads_undamped_and_its_binary_is_refused_by_name() {
+    let params = RfwrParams::new(2, 2).init_d(25.0).seed(7).transient_damping(false);
+    let strip = |json: &str| {
+        let old = without_e_fit(&json.replacen("\"transient_damping\":false,", "", 1));
+        let old = old.replacen("\"trace_penalty\":false,", "", 1);
+        assert!(!old.contains("transient_damping") && !old.contains("e_fit"));
+        old
+    };
+    old_rfwr_json_loads_and_its_binary_is_refused(params, 2, strip, |m| {
+        assert!(!m.params().transient_damping);
+        assert!(m.fields().iter().all(|f| f.e_fit == 0.0));
+    });
+}
+
+/// Version 3 (before RFWR's `trace_penalty`): an RFWR JSON file loads with eq. 12's penalty.
 #[test]
 fn version_3_rfwr_json_loads_with_eq12s_penalty_and_its_binary_is_refused_by_name() {
     let params = RfwrParams::new(2, 2).init_d(25.0).seed(3);
-    let mut model = Model::Rfwr(params.build().unwrap());
-    teach(&mut model, 0, 1500, false);
-    let file = other_file(model);
-    let json = String::from_utf8(file.to_bytes(Encoding::Json).unwrap()).unwrap();
-    let old = json.replacen("\"trace_penalty\":false,", "", 1).replacen(
-        "\"format_version\":4",
-        "\"format_version\":3",
-        1,
-    );
-    assert!(!old.contains("trace_penalty") && old.contains("\"format_version\":3"));
-    let (mut loaded, _) = ModelFile::from_bytes(old.as_bytes()).unwrap();
-    let Model::Rfwr(m) = &loaded.model else { unreachable!() };
-    assert!(!m.params().trace_penalty);
-    let mut original = file;
-    assert_eq!(
-        teach(&mut loaded.model, 1500, 300, false),
-        teach(&mut original.model, 1500, 300, false)
-    );
-    let mut bin = original.to_bytes(Encoding::Binary).unwrap();
-    bin[8..12].copy_from_slice(&3u32.to_le_bytes());
-    let r = reason(&bin);
-    assert!(r.contains("binary format version 3") && r.contains("rfwr"), "{r}");
-    let mut lwpr_bin = valid(Encoding::Binary);
-    lwpr_bin[8..12].copy_from_slice(&3u32.to_le_bytes());
-    assert!(ModelFile::from_bytes(&lwpr_bin).is_ok());
+    let strip = |json: &str| {
+        let old = json.replacen("\"trace_penalty\":false,", "", 1);
+        assert!(!old.contains("trace_penalty"));
+        old
+    };
+    old_rfwr_json_loads_and_its_binary_is_refused(params, 3, strip, |m| {
+        assert!(!m.params().trace_penalty);
+    });
 }
 
 /// Removes every `"e_fit":<number>,` member of a JSON text.
