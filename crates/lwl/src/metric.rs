@@ -320,9 +320,8 @@ impl Metric {
 
     /// `out[idx] = f(M[idx])` for the learned entries, 0 for the others.
     fn for_stored(&self, out: &mut [f64], f: impl Fn(f64) -> f64) {
-        let n = self.n;
         for (idx, (o, &m)) in out.iter_mut().zip(&self.m).enumerate() {
-            *o = if self.diag || idx % n >= idx / n { f(m) } else { 0.0 };
+            *o = if self.is_learned(idx) { f(m) } else { 0.0 };
         }
     }
 

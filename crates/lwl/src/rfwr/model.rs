@@ -377,19 +377,7 @@ impl Rfwr {
     /// the local models of all fields activated above `cutoff`; `0` (in normalised output
     /// space, hence `0`) where no field is active.
     pub fn predict(&self, x: &[f64], y: &mut [f64]) -> Result<()> {
-        check_vector("x", x, self.n_in())?;
-        check_len("y", y.len(), self.n_out())?;
-        let n = self.n_in();
-        with_scratch(2 * n + self.n_out(), |buf| {
-            let (xn, rest) = buf.split_at_mut(n);
-            let (dx, y_all) = rest.split_at_mut(n);
-            self.norm.input(x, xn);
-            self.weighted_mean(xn, dx, y, y_all, Masked::None);
-        });
-        for (j, v) in y.iter_mut().enumerate() {
-            *v = self.norm.output_back(j, *v);
-        }
-        Ok(())
+        self.predict_masked(x, y, Masked::None)
     }
 
     /// Like [`Rfwr::predict`], but the local models use only the slope coefficients of the
@@ -412,7 +400,7 @@ impl Rfwr {
     /// assert!((y[0] - 1.5).abs() < 1e-3);
     /// ```
     pub fn predict_with_inputs(&self, x: &[f64], use_input: &[bool], y: &mut [f64]) -> Result<()> {
-        self.predict_masked(x, use_input, y, Masked::Slopes(use_input))
+        self.predict_masked(x, y, Masked::Slopes(use_input))
     }
 
     /// The model restricted to the inputs where `use_input` is `true`: the activations and
@@ -433,20 +421,16 @@ impl Rfwr {
     /// assert!((y[0] - 1.0).abs() < 1e-3); // the one field's fit (ridge-shrunk)
     /// ```
     pub fn predict_on_inputs(&self, x: &[f64], use_input: &[bool], y: &mut [f64]) -> Result<()> {
-        self.predict_masked(x, use_input, y, Masked::Inputs(use_input))
+        self.predict_masked(x, y, Masked::Inputs(use_input))
     }
 
-    /// [`Rfwr::predict`] under `mask` (`use_input` is the mask's slice, checked here).
-    fn predict_masked(
-        &self,
-        x: &[f64],
-        use_input: &[bool],
-        y: &mut [f64],
-        mask: Masked<'_>,
-    ) -> Result<()> {
+    /// Eq. 4 for `x` into `y` under `mask` (its slice checked here).
+    fn predict_masked(&self, x: &[f64], y: &mut [f64], mask: Masked<'_>) -> Result<()> {
         let n = self.n_in();
         check_vector("x", x, n)?;
-        check_len("use_input", use_input.len(), n)?;
+        if let Masked::Slopes(keep) | Masked::Inputs(keep) = mask {
+            check_len("use_input", keep.len(), n)?;
+        }
         check_len("y", y.len(), self.n_out())?;
         with_scratch(2 * n + self.n_out(), |buf| {
             let (xn, rest) = buf.split_at_mut(n);
