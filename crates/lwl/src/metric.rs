@@ -49,6 +49,11 @@ impl Penalty {
         if self.trace { m.trace() } else { m.sum_sq() }
     }
 
+    /// The penalty term `γ P(D)`.
+    pub fn value(&self, m: &Metric) -> f64 {
+        self.gamma * self.p(m)
+    }
+
     /// `∂P/∂M` (without `γ`) for the learned entries, in the layout of [`Metric::m`].
     pub fn dp_dm(&self, m: &Metric, out: &mut [f64]) {
         if self.trace { m.dtrace_dm(out) } else { m.dsum_sq_dm(out) }

@@ -154,7 +154,7 @@ impl BatchProblem<'_> {
 
     /// The penalised cost of eq. 12.
     pub fn cost(&self) -> Result<f64> {
-        Ok(self.loo_cost()? + self.penalty.gamma * self.penalty.p(self.metric))
+        Ok(self.loo_cost()? + self.penalty.value(self.metric))
     }
 
     /// The traces `H` and `R` of the module docs for the full fit.

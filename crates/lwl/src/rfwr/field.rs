@@ -153,7 +153,7 @@ impl Field {
     /// Bias-adjusted weighted mean squared error (eq. 19); `None` before the traces start.
     pub fn wmse(&self, penalty: Penalty) -> Option<f64> {
         (self.traces_on && self.w_sum > 0.0)
-            .then(|| self.e_sum() / self.w_sum - penalty.gamma * penalty.p(&self.metric))
+            .then(|| self.e_sum() / self.w_sum - penalty.value(&self.metric))
     }
 
     /// Writes `x̃ = ((x - c)ᵀ, 1)ᵀ` into `xt`.
