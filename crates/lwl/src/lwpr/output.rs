@@ -662,12 +662,14 @@ impl OutputModel {
         if batch.len == 0 {
             return;
         }
-        let b = std::mem::take(batch);
+        // Read in place: a copy would load the batch in wide pieces, each over several of
+        // the pushes' narrow stores, which the CPU cannot forward to a wider load (it then
+        // waits until they reach the cache).
+        let b: &Batch = batch;
+        let mut fit = [0.0; BATCH];
         // A lone field costs less by itself than a batch of padding (cross2d: about 900
         // instructions against 1,500).
-        let lanes =
-            if b.len > 1 { update_batch(&mut self.fields, &b, d.n(), &s.xn, yn, p) } else { None };
-        let Some(fit) = lanes else {
+        if !(b.len > 1 && update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit)) {
             // One field, or no kernel (1-n projections with n ≤ 4, and AVX).
             for l in 0..b.len {
                 if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
@@ -675,8 +677,9 @@ impl OutputModel {
                     *swy += b.w[l] * fit;
                 }
             }
+            batch.len = 0;
             return;
-        };
+        }
         for l in 0..b.len {
             let (k, w) = (b.k[l], b.w[l]);
             let f = &mut self.fields[k];
@@ -687,6 +690,7 @@ impl OutputModel {
             f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
             self.field_changed(d, true, k);
         }
+        batch.len = 0;
     }
 
     /// Refreshes what is derived from field `k` after its update: trust flag, screening

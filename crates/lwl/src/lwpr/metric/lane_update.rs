@@ -67,7 +67,9 @@ fn avx_available() -> bool {
 }
 
 /// Up to [`BATCH`] active fields of one sample: their indices, squared distances and
-/// activations, and their (common) number of projections.
+/// activations, and their (common) number of projections. Emptied by setting `len` to 0:
+/// entries from `len` on are left from earlier batches (the kernel computes its padding
+/// lanes on lane 0's field and discards them, whatever their weight).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Batch {
     pub(crate) k: [usize; BATCH],
@@ -283,9 +285,9 @@ impl FieldLanes {
 
 /// Updates the fields of `b` (diagonal metrics, `b.r` projections each, `n` inputs) with
 /// sample `(x, y)` as [`Field::update_regression_in`], [`Field::update_metric_in`] and
-/// [`Field::anneal_lambda`] would one after the other, and returns per lane the prediction
-/// `y − res` of the updated field with the projections it predicts with; `None` (nothing
-/// changed) without AVX or outside `1 ≤ b.r ≤ n ≤ 4`.
+/// [`Field::anneal_lambda`] would one after the other, and writes to `fit` per lane the
+/// prediction `y − res` of the updated field with the projections it predicts with; false
+/// (nothing changed) without AVX or outside `1 ≤ b.r ≤ n ≤ 4`.
 #[inline(always)]
 pub(crate) fn update_batch(
     fields: &mut [Field],
@@ -294,9 +296,10 @@ pub(crate) fn update_batch(
     x: &[f64],
     y: f64,
     p: &LwprParams,
-) -> Option<L> {
+    fit: &mut L,
+) -> bool {
     if !avx_available() {
-        return None;
+        return false;
     }
     #[cfg(test)]
     tests::LANES_RUN.set(tests::LANES_RUN.get() + b.len);
@@ -305,7 +308,10 @@ pub(crate) fn update_batch(
         macro_rules! run {
             ($n:literal, $r:literal) => {
                 // SAFETY: the CPU supports AVX (checked above).
-                Some(unsafe { update_avx::<$n, $r>(fields, b, x, y, p) })
+                {
+                    unsafe { update_avx::<$n, $r>(fields, b, x, y, p, fit) };
+                    true
+                }
             };
         }
         match (n, b.r) {
@@ -319,13 +325,13 @@ pub(crate) fn update_batch(
             (4, 2) => run!(4, 2),
             (4, 3) => run!(4, 3),
             (4, 4) => run!(4, 4),
-            _ => None,
+            _ => false,
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (fields, b, n, x, y, p);
-        None
+        let _ = (fields, b, n, x, y, p, fit);
+        false
     }
 }
 
@@ -341,11 +347,13 @@ unsafe fn update_avx<const N: usize, const R: usize>(
     x: &[f64],
     y: f64,
     p: &LwprParams,
-) -> L {
+    fit: &mut L,
+) {
     let mut lanes = FieldLanes::ZERO;
     let st = &mut lanes;
     let mut at = tiles::Addr::<N, R>::of(fields, b);
-    update_lanes::<N, R>(&mut at, st, b, x, y, p)
+    let v = update_lanes::<N, R>(&mut at, st, b, x, y, p);
+    tiles::put(fit, v);
 }
 
 /// Runs `$body` for `$r` = 0, 1, … below the constant `$n` (at most [`MAX_N`]), unrolled
@@ -392,7 +400,7 @@ fn update_lanes<const N: usize, const R: usize>(
     x: &[f64],
     y: f64,
     p: &LwprParams,
-) -> L {
+) -> std::arch::x86_64::__m256d {
     use super::{LOO_START_FRACTION, MAX_LEVERAGE, MAX_RELATIVE_DIAGONAL_STEP};
     use crate::kernel::Kernel;
     use std::arch::x86_64::{
@@ -410,7 +418,7 @@ fn update_lanes<const N: usize, const R: usize>(
     let (zero, one, two, sign) = (splat(0.0), splat(1.0), splat(2.0), splat(-0.0));
     let (yv, n_f) = (splat(y), splat(N as f64));
     let two_n = mul(two, n_f);
-    let w = get(&b.w);
+    let w = tiles::get_scalars(&b.w);
     at.gather_field(st);
     let lam = get(&st.lambda);
 
@@ -489,8 +497,7 @@ fn update_lanes<const N: usize, const R: usize>(
     } else {
         res
     };
-    let mut fit = Z;
-    put(&mut fit, sub(yv, res_used));
+    let fit = sub(yv, res_used);
 
     // Leave-one-out statistics (Table 3), as `Field::loo_statistics` with the reference
     // rules, no IDBD and no direction terms: a skipped projection keeps its statistics.
@@ -557,7 +564,7 @@ fn update_lanes<const N: usize, const R: usize>(
     let dw_dq = match p.kernel {
         Kernel::Gaussian => mul(splat(-0.5), w),
         Kernel::BiSquare => {
-            let t = sub(one, mul(splat(0.25), get(&b.q)));
+            let t = sub(one, mul(splat(0.25), tiles::get_scalars(&b.q)));
             and(mul(splat(-0.5), t), cmp::<_CMP_GT_OQ>(t, zero))
         }
     };

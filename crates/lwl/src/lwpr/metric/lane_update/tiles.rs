@@ -281,6 +281,17 @@ pub(super) fn get(src: &L) -> __m256d {
     unsafe { _mm256_loadu_pd(src.as_ptr()) }
 }
 
+/// The four lanes of `src` as a register, each read by itself: `src` was just written
+/// value by value, and one wide load over several stores waits for them to reach the cache.
+#[target_feature(enable = "avx")]
+#[inline]
+pub(super) fn get_scalars(src: &L) -> __m256d {
+    // Volatile, so that the compiler does not merge the four reads into one wide load.
+    // SAFETY: each pointer is to a value of `src`.
+    let v = src.each_ref().map(|x| unsafe { ptr::read_volatile(x) });
+    _mm256_set_pd(v[3], v[2], v[1], v[0])
+}
+
 /// The first `G` registers of `v` (a run's members) to `G` lane arrays.
 #[target_feature(enable = "avx")]
 #[inline]
