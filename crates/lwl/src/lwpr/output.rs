@@ -14,6 +14,7 @@ use super::small_blocks::SmallBlocks;
 use crate::metric::Metric;
 use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
+use std::hint::select_unpredictable;
 
 /// The receptive fields of one output dimension.
 ///
@@ -559,12 +560,13 @@ impl OutputModel {
             if w <= p.cutoff {
                 continue;
             }
-            if w > best_w {
-                (second_w, second_i) = (best_w, best_i);
-                (best_w, best_i) = (w, k);
-            } else if w > second_w {
-                (second_w, second_i) = (w, k);
-            }
+            // The two largest activations by selects: which field wins is data, not a
+            // pattern, and a branch on it would wait for `exp`.
+            let (above_best, above_second) = (w > best_w, w > second_w);
+            let runner = select_unpredictable(above_best, (best_w, best_i), (w, k));
+            (second_w, second_i) =
+                select_unpredictable(above_second, runner, (second_w, second_i));
+            (best_w, best_i) = select_unpredictable(above_best, (w, k), (best_w, best_i));
             if batched {
                 // Fields join a batch in order; one that cannot ends it first, so that the
                 // bookkeeping below still runs in field order.
@@ -667,10 +669,11 @@ impl OutputModel {
         // waits until they reach the cache).
         let b: &Batch = batch;
         let mut fit = [0.0; BATCH];
-        // A lone field costs less by itself than a batch of padding (cross2d: about 900
-        // instructions against 1,500).
-        if !(b.len > 1 && update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit)) {
-            // One field, or no kernel (1-n projections with n ≤ 4, and AVX).
+        // A lone field runs in the kernel too, beside three padding lanes: more instructions
+        // than the per-field code (cross2d: about 1,500 against 900), and on a Zen 4 no more
+        // time (`scripts/speed-ab.sh`, 61 pairs: 0.985 on 500×20, 0.990 on the stream).
+        if !(update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit)) {
+            // No kernel (1-n projections with n ≤ 4, and AVX).
             for l in 0..b.len {
                 if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
                     *sw += b.w[l];
