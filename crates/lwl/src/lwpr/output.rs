@@ -534,8 +534,7 @@ impl OutputModel {
         hint: &mut usize,
     ) -> (f64, bool) {
         let q_lim = s.q_limit(p);
-        let (mut best_w, mut best_i, mut second_w, mut second_i) =
-            (0.0f64, usize::MAX, 0.0f64, usize::MAX);
+        let mut top = TopTwo::default();
         let (mut sw, mut swy) = (0.0, 0.0);
         let n = d.n();
         let diag = p.diag_only;
@@ -560,13 +559,7 @@ impl OutputModel {
             if w <= p.cutoff {
                 continue;
             }
-            // The two largest activations by selects: which field wins is data, not a
-            // pattern, and a branch on it would wait for `exp`.
-            let (above_best, above_second) = (w > best_w, w > second_w);
-            let runner = select_unpredictable(above_best, (best_w, best_i), (w, k));
-            (second_w, second_i) =
-                select_unpredictable(above_second, runner, (second_w, second_i));
-            (best_w, best_i) = select_unpredictable(above_best, (w, k), (best_w, best_i));
+            top.offer(w, k);
             if batched {
                 // Fields join a batch in order; one that cannot ends it first, so that the
                 // bookkeeping below still runs in field order.
@@ -590,6 +583,7 @@ impl OutputModel {
             }
         }
         self.flush_batch(d, &mut batch, yn, p, s, (&mut sw, &mut swy));
+        let TopTwo { best: (best_w, best_i), second: (second_w, second_i) } = top;
         *hint = best_i;
         if best_w <= p.w_gen {
             let metric = if best_i != usize::MAX && best_w > 0.1 * p.w_gen {
@@ -718,6 +712,34 @@ impl OutputModel {
         if n >= BLOCKED_FROM {
             self.refresh_lin(k);
         }
+    }
+}
+
+/// The two largest activations of an update with their fields: `best` the first field
+/// offered with the largest, `second` the first of the others with the largest (0 and
+/// `usize::MAX` before any).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TopTwo {
+    best: (f64, usize),
+    second: (f64, usize),
+}
+
+impl Default for TopTwo {
+    fn default() -> Self {
+        TopTwo { best: (0.0, usize::MAX), second: (0.0, usize::MAX) }
+    }
+}
+
+impl TopTwo {
+    /// Offers field `k` activated at `w`, by selects: which field wins is data, not a
+    /// pattern, and a branch on it would wait for `exp` and then often be mispredicted
+    /// (as branches this cost 8-13 % of a cross2d update, docs/lwpr-figures.md).
+    #[inline(always)]
+    fn offer(&mut self, w: f64, k: usize) {
+        let (above_best, above_second) = (w > self.best.0, w > self.second.0);
+        let runner = select_unpredictable(above_best, self.best, (w, k));
+        self.second = select_unpredictable(above_second, runner, self.second);
+        self.best = select_unpredictable(above_best, (w, k), self.best);
     }
 }
 
@@ -1148,6 +1170,32 @@ mod tests {
             assert_eq!(ya.map(f64::to_bits), yb.map(f64::to_bits));
         }
         assert_eq!(serde_json::to_string(&lanes).unwrap(), serde_json::to_string(&fields).unwrap());
+    }
+
+    /// `TopTwo` keeps, of any sequence of activations with ties, the first largest and the
+    /// first largest of the rest, as a sort of the offers by (activation descending, order
+    /// ascending) gives them.
+    #[test]
+    fn the_top_two_are_the_first_two_of_a_stable_descending_sort() {
+        let mut state = 5u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        for len in 0..12 {
+            for _ in 0..200 {
+                // Few distinct values, so that ties are common.
+                let w: Vec<f64> = (0..len).map(|_| (1 + rnd() % 4) as f64 / 4.0).collect();
+                let mut top = TopTwo::default();
+                for (k, &wk) in w.iter().enumerate() {
+                    top.offer(wk, k);
+                }
+                let mut order: Vec<usize> = (0..len).collect();
+                order.sort_by(|&a, &b| w[b].total_cmp(&w[a])); // stable: ties keep their order
+                let pick = |i: usize| order.get(i).map_or((0.0, usize::MAX), |&k| (w[k], k));
+                assert_eq!(top, TopTwo { best: pick(0), second: pick(1) }, "{w:?}");
+            }
+        }
     }
 
     #[test]
