@@ -666,7 +666,7 @@ impl OutputModel {
         // A lone field runs in the kernel too, beside three padding lanes: more instructions
         // than the per-field code (cross2d: about 1,500 against 900), and on a Zen 4 no more
         // time (`scripts/speed-ab.sh`, 61 pairs: 0.985 on 500×20, 0.990 on the stream).
-        if !(update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit)) {
+        if !update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit) {
             // No kernel (1-n projections with n ≤ 4, and AVX).
             for l in 0..b.len {
                 if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
