@@ -31,7 +31,8 @@ impl Kernel {
     #[inline]
     pub fn weight(self, q: f64) -> f64 {
         match self {
-            Kernel::Gaussian => (-0.5 * q).exp(),
+            // `f64::exp`'s bits, without the C library's `errno` wrapper.
+            Kernel::Gaussian => crate::libm_exp::exp(-0.5 * q),
             Kernel::BiSquare => {
                 let t = 1.0 - 0.25 * q;
                 if t > 0.0 { t * t } else { 0.0 }

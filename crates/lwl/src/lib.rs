@@ -18,6 +18,7 @@ pub mod index;
 pub mod io;
 pub mod kernel;
 pub mod learner;
+mod libm_exp;
 pub(crate) mod linalg;
 pub mod local_model;
 pub mod local_params;
