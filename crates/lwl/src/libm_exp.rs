@@ -65,9 +65,8 @@ fn resolve() -> ExpFn {
     if let Some(f) = glibc_routine() {
         // `black_box`: compared with the library at run time, not with a constant folded by
         // the compiler.
-        let agrees = PROBES
-            .iter()
-            .all(|&x| f(x).to_bits() == std::hint::black_box(x).exp().to_bits());
+        let agrees =
+            PROBES.iter().all(|&x| f(x).to_bits() == std::hint::black_box(x).exp().to_bits());
         if agrees {
             return f;
         }
