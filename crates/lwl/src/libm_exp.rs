@@ -12,33 +12,24 @@
 
 #![allow(unsafe_code)]
 
-use std::sync::OnceLock;
-
-/// The C signature of `exp`.
-type ExpFn = extern "C" fn(f64) -> f64;
-
-/// `f64::exp` behind the C signature (the fallback).
-extern "C" fn std_exp(x: f64) -> f64 {
-    x.exp()
-}
-
-static EXP: OnceLock<ExpFn> = OnceLock::new();
-
 /// `e^x`, bit for bit `f64::exp(x)`.
+#[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
 #[inline]
 pub(crate) fn exp(x: f64) -> f64 {
-    (EXP.get_or_init(resolve))(x)
+    (glibc::EXP.get_or_init(glibc::resolve))(x)
 }
 
-/// Whether [`exp`] calls the C library's routine directly (not the fallback).
-#[cfg(test)]
-pub(crate) fn is_direct() -> bool {
-    *EXP.get_or_init(resolve) as usize != std_exp as ExpFn as usize
+/// `e^x`: `f64::exp(x)` (no C library routine to call directly on this platform).
+#[cfg(not(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu")))]
+#[inline]
+pub(crate) fn exp(x: f64) -> f64 {
+    x.exp()
 }
 
 /// Arguments on which a candidate must agree with `f64::exp` bit for bit: activations'
 /// exponents (0 down to the cutoffs' −q/2), underflow to subnormals and to zero, overflow,
 /// signed zeros, infinities and NaN.
+#[cfg_attr(not(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu")), cfg(test))]
 const PROBES: [f64; 18] = [
     0.0,
     -0.0,
@@ -60,33 +51,55 @@ const PROBES: [f64; 18] = [
     f64::NAN,
 ];
 
-fn resolve() -> ExpFn {
-    #[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
-    if let Some(f) = glibc_routine() {
-        // `black_box`: compared with the library at run time, not with a constant folded by
-        // the compiler.
-        let agrees =
-            PROBES.iter().all(|&x| f(x).to_bits() == std::hint::black_box(x).exp().to_bits());
-        if agrees {
-            return f;
-        }
-    }
-    std_exp
-}
-
-/// glibc's `__exp_finite@GLIBC_2.15` in the loaded `libm`, if there is one.
 #[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
-fn glibc_routine() -> Option<ExpFn> {
-    // SAFETY: `RTLD_NOLOAD` only opens a library already loaded (`std` links `libm` for
-    // `f64::exp`); the handle stays open, a reference count on a library that stays loaded
-    // anyway. `__exp_finite` is `double __exp_finite(double)`, the C signature of `ExpFn`.
-    unsafe {
-        let lib = libc::dlopen(c"libm.so.6".as_ptr(), libc::RTLD_NOW | libc::RTLD_NOLOAD);
-        if lib.is_null() {
-            return None;
+mod glibc {
+    use super::PROBES;
+    use std::sync::OnceLock;
+
+    /// The C signature of `exp`.
+    pub(super) type ExpFn = extern "C" fn(f64) -> f64;
+
+    /// `f64::exp` behind the C signature (the fallback).
+    extern "C" fn std_exp(x: f64) -> f64 {
+        x.exp()
+    }
+
+    pub(super) static EXP: OnceLock<ExpFn> = OnceLock::new();
+
+    /// Whether [`super::exp`] calls the C library's routine directly (not the fallback).
+    #[cfg(test)]
+    pub(super) fn is_direct() -> bool {
+        *EXP.get_or_init(resolve) as usize != std_exp as ExpFn as usize
+    }
+
+    /// The routine if it agrees with `f64::exp` on every probe, else the fallback.
+    pub(super) fn resolve() -> ExpFn {
+        if let Some(f) = routine() {
+            // `black_box`: compared with the library at run time, not with a constant folded
+            // by the compiler.
+            let agrees =
+                PROBES.iter().all(|&x| f(x).to_bits() == std::hint::black_box(x).exp().to_bits());
+            if agrees {
+                return f;
+            }
         }
-        let f = libc::dlvsym(lib, c"__exp_finite".as_ptr(), c"GLIBC_2.15".as_ptr());
-        (!f.is_null()).then(|| std::mem::transmute::<*mut libc::c_void, ExpFn>(f))
+        std_exp
+    }
+
+    /// glibc's `__exp_finite@GLIBC_2.15` in the loaded `libm`, if there is one.
+    pub(super) fn routine() -> Option<ExpFn> {
+        // SAFETY: `RTLD_NOLOAD` only opens a library already loaded (`std` links `libm` for
+        // `f64::exp`); the handle stays open, a reference count on a library that stays
+        // loaded anyway. `__exp_finite` is `double __exp_finite(double)`, the C signature of
+        // `ExpFn`.
+        unsafe {
+            let lib = libc::dlopen(c"libm.so.6".as_ptr(), libc::RTLD_NOW | libc::RTLD_NOLOAD);
+            if lib.is_null() {
+                return None;
+            }
+            let f = libc::dlvsym(lib, c"__exp_finite".as_ptr(), c"GLIBC_2.15".as_ptr());
+            (!f.is_null()).then(|| std::mem::transmute::<*mut libc::c_void, ExpFn>(f))
+        }
     }
 }
 
@@ -113,7 +126,7 @@ mod tests {
     #[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
     #[test]
     fn glibc_runs_the_routine_without_its_wrapper() {
-        assert!(glibc_routine().is_some(), "__exp_finite@GLIBC_2.15 not found in libm");
-        assert!(is_direct(), "the routine disagreed with f64::exp on a probe");
+        assert!(glibc::routine().is_some(), "__exp_finite@GLIBC_2.15 not found in libm");
+        assert!(glibc::is_direct(), "the routine disagreed with f64::exp on a probe");
     }
 }
