@@ -5,8 +5,8 @@
 //! The wrapper only sets `errno` on overflow and underflow, which nothing here reads, but it
 //! costs a second indirect call per `exp`. glibc exports the routine itself as `__exp_finite`
 //! (version `GLIBC_2.15`): a compatibility symbol that new programs cannot link by name (since
-//! glibc 2.31) but that every glibc keeps, found here once at run time with `dlvsym` in the
-//! already loaded `libm`. If it is missing, or differs from `f64::exp` on any of a set of probe
+//! glibc 2.31), kept for the programs that did; it is found here once at run time with
+//! `dlvsym` in the already loaded `libm`. If it is missing, or differs from `f64::exp` on any of a set of probe
 //! arguments, `f64::exp` serves. On the cross2d update the direct call saves about 3 % of the
 //! time (`scripts/speed-ab.sh`, docs/lwpr-figures.md).
 
