@@ -6,9 +6,9 @@
 //! costs a second indirect call per `exp`. glibc exports the routine itself as `__exp_finite`
 //! (version `GLIBC_2.15`): a compatibility symbol that new programs cannot link by name (since
 //! glibc 2.31), kept for the programs that did; it is found here once at run time with
-//! `dlvsym` in the already loaded `libm`. If it is missing, or differs from `f64::exp` on any of a set of probe
-//! arguments, `f64::exp` serves. On the cross2d update the direct call saves about 3 % of the
-//! time (`scripts/speed-ab.sh`, docs/lwpr-figures.md).
+//! `dlvsym` in the already loaded `libm`. If it is missing, or differs from `f64::exp` on any
+//! of a set of probe arguments, `f64::exp` serves. On the cross2d update the direct call saves
+//! about 3 % of the time (`scripts/speed-ab.sh`, docs/lwpr-figures.md).
 
 #![allow(unsafe_code)]
 
@@ -27,8 +27,8 @@ pub(crate) fn exp(x: f64) -> f64 {
 }
 
 /// Arguments on which a candidate must agree with `f64::exp` bit for bit: activations'
-/// exponents (0 down to the cutoffs' −q/2), underflow to subnormals and to zero, overflow,
-/// signed zeros, infinities and NaN.
+/// exponents (0 down to `ln 0.001`, the default cutoff's), underflow to subnormals and to
+/// zero, overflow, signed zeros, infinities and NaN.
 #[cfg_attr(not(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu")), cfg(test))]
 const PROBES: [f64; 18] = [
     0.0,
@@ -38,7 +38,7 @@ const PROBES: [f64; 18] = [
     -0.125,
     -0.5,
     -1.0,
-    -3.453_877_639_491_068,
+    -6.907_755_278_982_137,
     -20.0,
     -700.0,
     -745.0,
@@ -109,8 +109,8 @@ mod tests {
     use rand::{RngExt, SeedableRng};
 
     /// Against `f64::exp` (the reference: the routine behind the `exp` symbol), bit for bit,
-    /// on the probes and on a million random arguments over the whole finite range that does
-    /// not overflow, denser where activations live.
+    /// on the probes and on a million random arguments: half from −760 to 720 (through
+    /// underflow and overflow), half from −20 to 0, where activations live.
     #[test]
     fn exp_is_f64_exp_bit_for_bit() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
