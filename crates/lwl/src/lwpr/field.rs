@@ -300,6 +300,7 @@ impl Field {
     /// Updates the means and the PLS regression with sample `(x, y)` of weight `w`
     /// (Humanoids Table 2), recording in `trace` what the metric update needs (the input
     /// residuals `z` only when `keep_z`: only the direction terms use them).
+    #[cfg(test)]
     pub(crate) fn update_regression(
         &mut self,
         x: &[f64],
@@ -321,6 +322,8 @@ impl Field {
         keep_z: bool,
         trace: &mut Trace,
     ) {
+        // The `mul_add`s (one rounding for a product and a sum) are the pairs the lane kernel
+        // fuses (`lane_update.rs`), so that both give the same bits; elsewhere there is none.
         let n = d.n();
         let x = &x[..n];
         let lam = self.lambda;
@@ -330,10 +333,10 @@ impl Field {
         let x0 = &mut self.x0[..n];
         let z = &mut trace.work[..n];
         for i in 0..n {
-            x0[i] = keep * x0[i] + take * x[i];
+            x0[i] = take.mul_add(x[i], keep * x0[i]);
             z[i] = x[i] - x0[i];
         }
-        self.beta0 = keep * self.beta0 + take * y;
+        self.beta0 = take.mul_add(y, keep * self.beta0);
         self.w_sum = w_new;
         self.n_data = lam * self.n_data + 1.0;
 
@@ -354,25 +357,25 @@ impl Field {
             }
             let (mut norm2, mut zu) = (0.0, 0.0);
             for i in 0..n {
-                let ui = lam * u[i] + wres * z[i];
+                let ui = wres.mul_add(z[i], lam * u[i]);
                 u[i] = ui;
-                norm2 += ui * ui;
-                zu += z[i] * ui;
+                norm2 = ui.mul_add(ui, norm2);
+                zu = z[i].mul_add(ui, zu);
             }
             pj.u_norm = norm2.sqrt();
             let s = if pj.u_norm > 0.0 { zu / pj.u_norm } else { 0.0 };
-            pj.ss = lam * pj.ss + w * s * s;
-            pj.sr = lam * pj.sr + w * s * res;
+            let ws = w * s;
+            pj.ss = ws.mul_add(s, lam * pj.ss);
+            pj.sr = ws.mul_add(res, lam * pj.sr);
             let inv_ss = 1.0 / pj.ss;
             pj.beta = pj.sr * inv_ss;
-            let res_next = res - s * pj.beta;
-            pj.sse = lam * pj.sse + w * res_next * res_next;
-            let ws = w * s;
+            let res_next = (-s).mul_add(pj.beta, res);
+            pj.sse = (w * res_next).mul_add(res_next, lam * pj.sse);
             for i in 0..n {
-                let szi = lam * sz[i] + ws * z[i];
+                let szi = ws.mul_add(z[i], lam * sz[i]);
                 sz[i] = szi;
                 p[i] = szi * inv_ss;
-                z[i] -= s * p[i];
+                z[i] = (-s).mul_add(p[i], z[i]);
             }
             pj.w_sum = lam * pj.w_sum + w;
             pj.n_data = lam * pj.n_data + 1.0;

@@ -251,7 +251,7 @@ impl Field {
             let e_cv = e / one_minus;
             let (h_old, r_old) = (pj.h, pj.r);
             pj.stat_w = lam * pj.stat_w + w;
-            pj.e = lam * pj.e + w * e_cv * e_cv;
+            pj.e = (w * e_cv).mul_add(e_cv, lam * pj.e);
             pj.h = lam * pj.h + w * e_cv * s / one_minus;
             pj.r = lam * pj.r + w * w * s * s * e_cv * e_cv / one_minus;
             // The input residuals are recorded only for the direction terms.
@@ -266,8 +266,8 @@ impl Field {
                 }
             }
             if r + 1 == n_proj {
-                self.sum_e2 = lam * self.sum_e2 + w * e * e;
-                self.sum_e_cv2 = lam * self.sum_e_cv2 + w * e_cv * e_cv;
+                self.sum_e2 = (w * e).mul_add(e, lam * self.sum_e2);
+                self.sum_e_cv2 = (w * e_cv).mul_add(e_cv, lam * self.sum_e_cv2);
             }
             let big_w = match steps {
                 Steps::Reference => field_w,
@@ -367,7 +367,7 @@ impl Field {
                 let mi = m[i];
                 let dq = 2.0 * mi * dx[i] * dx[i];
                 let dw = dw_dq * dq;
-                let g = transient * (deriv.dj_dw * dw + pen_scale * 4.0 * mi * mi * mi);
+                let g = transient * deriv.dj_dw.mul_add(dw, pen_scale * 4.0 * mi * mi * mi);
                 let g2 = if rule.meta {
                     let d2w = d2w_dq2 * dq * dq + dw_dq * 2.0 * dx[i] * dx[i];
                     transient

@@ -577,7 +577,7 @@ impl OutputModel {
                     continue;
                 }
             }
-            if let Some(fit) = self.update_field(d, k, q, w, yn, p, s) {
+            if let Some(fit) = update_field_fma(self, d, k, q, w, yn, p, s) {
                 sw += w;
                 swy += w * fit;
             }
@@ -594,7 +594,7 @@ impl OutputModel {
             let n_proj = p.max_projections.min(2);
             let mut f =
                 Field::new(&s.xn, metric, n_proj, p.init_alpha, p.meta, p.init_lambda, p.init_s2);
-            f.update_regression(&s.xn, yn, 1.0, false, &mut s.trace);
+            f.update_regression_in(d, &s.xn, yn, 1.0, false, &mut s.trace);
             f.anneal_lambda(p.tau_lambda, p.final_lambda);
             self.push(f);
             *hint = self.fields.len() - 1;
@@ -667,9 +667,9 @@ impl OutputModel {
         // than the per-field code (cross2d: about 1,500 against 900), and on a Zen 4 no more
         // time (`scripts/speed-ab.sh`, 61 pairs: 0.985 on 500×20, 0.990 on the stream).
         if !update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit) {
-            // No kernel (1-n projections with n ≤ 4, and AVX).
+            // No kernel (1-n projections with n ≤ 4, AVX and FMA).
             for l in 0..b.len {
-                if let Some(fit) = self.update_field(d, b.k[l], b.q[l], b.w[l], yn, p, s) {
+                if let Some(fit) = update_field_fma(self, d, b.k[l], b.q[l], b.w[l], yn, p, s) {
                     *sw += b.w[l];
                     *swy += b.w[l] * fit;
                 }
@@ -751,6 +751,24 @@ fn write_lane(blocks: &mut [f64], rows: &[f64], n: usize, k: usize) {
     for (l, &v) in blocks[base..base + n * LANES].chunks_exact_mut(LANES).zip(src) {
         l[lane] = v;
     }
+}
+
+/// [`OutputModel::update_field`], compiled for FMA as well and picked at run time: the
+/// per-field code's `f64::mul_add`s (the lane kernel's fused pairs) are then one instruction
+/// each instead of a call, with the same bits.
+#[multiversion(targets("x86_64+avx2+fma"))]
+#[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
+fn update_field_fma<D: Dim>(
+    out: &mut OutputModel,
+    d: D,
+    k: usize,
+    q: f64,
+    w: f64,
+    yn: f64,
+    p: &LwprParams,
+    s: &mut UpdateScratch,
+) -> Option<f64> {
+    out.update_field(d, k, q, w, yn, p, s)
 }
 
 /// The body of [`OutputModel::blend_with`], compiled for AVX-512, AVX2 and AVX as well and picked at

@@ -8,9 +8,10 @@
 //! The fields' updates for one sample touch only their own state, so they can run side by
 //! side; the bookkeeping that crosses fields (blend, best activations, screening copies)
 //! stays with the caller, in field order. Each lane runs the operations of the per-field
-//! code in the same order (Rust never fuses a multiply and an add, and the vector
-//! division and square root are the exact IEEE ones), with both sides of every branch
-//! computed and one kept, so the lanes give the per-field code's bits
+//! code in the same order (Rust never fuses a multiply and an add on its own: both sides
+//! fuse the same pairs, the per-field code with `f64::mul_add`, here with `fmadd`/`fnmadd`;
+//! the vector division and square root are the exact IEEE ones), with both sides of every
+//! branch computed and one kept, so the lanes give the per-field code's bits
 //! (`lane_batches_learn_the_per_field_bits` in `output.rs`). A change to those functions
 //! must be mirrored here; that test catches a divergence.
 //!
@@ -52,7 +53,8 @@ pub(crate) fn applies(p: &LwprParams, n: usize) -> bool {
         && avx_available()
 }
 
-/// Whether this CPU runs the AVX kernel (tests can force the per-field code).
+/// Whether this CPU runs the kernel: it needs AVX and FMA (tests can force the per-field
+/// code).
 fn avx_available() -> bool {
     #[cfg(test)]
     if tests::PER_FIELD_ONLY.get() {
@@ -60,7 +62,7 @@ fn avx_available() -> bool {
     }
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx")
+        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     false
@@ -287,7 +289,7 @@ impl FieldLanes {
 /// sample `(x, y)` as [`Field::update_regression_in`], [`Field::update_metric_in`] and
 /// [`Field::anneal_lambda`] would one after the other, and writes to `fit` per lane the
 /// prediction `y − res` of the updated field with the projections it predicts with; false
-/// (nothing changed) without AVX or outside `1 ≤ b.r ≤ n ≤ 4`.
+/// (nothing changed) without AVX and FMA or outside `1 ≤ b.r ≤ n ≤ 4`.
 #[inline(always)]
 pub(crate) fn update_batch(
     fields: &mut [Field],
@@ -307,7 +309,7 @@ pub(crate) fn update_batch(
     {
         macro_rules! run {
             ($n:literal, $r:literal) => {
-                // SAFETY: the CPU supports AVX (checked above).
+                // SAFETY: the CPU supports AVX and FMA (checked above).
                 {
                     unsafe { update_avx::<$n, $r>(fields, b, x, y, p, fit) };
                     true
@@ -335,12 +337,12 @@ pub(crate) fn update_batch(
     }
 }
 
-/// [`update_lanes`] compiled for AVX.
+/// [`update_lanes`] compiled for AVX and FMA.
 ///
 /// # Safety
-/// The CPU supports AVX.
+/// The CPU supports AVX and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
+#[target_feature(enable = "avx,fma")]
 unsafe fn update_avx<const N: usize, const R: usize>(
     fields: &mut [Field],
     b: &Batch,
@@ -391,7 +393,7 @@ macro_rules! unrolled {
 /// the lane state in registers from the gather to the scatter instead of storing and
 /// reloading it between phases.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
+#[target_feature(enable = "avx,fma")]
 #[inline]
 fn update_lanes<const N: usize, const R: usize>(
     at: &mut tiles::Addr<'_, N, R>,
@@ -407,9 +409,9 @@ fn update_lanes<const N: usize, const R: usize>(
         __m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NLE_UQ,
         _CMP_ORD_Q, _mm256_add_pd as add, _mm256_and_pd as and, _mm256_andnot_pd as andnot,
         _mm256_blendv_pd as blend, _mm256_cmp_pd as cmp, _mm256_div_pd as div,
-        _mm256_max_pd as max, _mm256_min_pd as min, _mm256_mul_pd as mul, _mm256_or_pd as or,
-        _mm256_set1_pd as splat, _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub,
-        _mm256_xor_pd as xor,
+        _mm256_fmadd_pd as fma, _mm256_fnmadd_pd as fnma, _mm256_max_pd as max,
+        _mm256_min_pd as min, _mm256_mul_pd as mul, _mm256_or_pd as or, _mm256_set1_pd as splat,
+        _mm256_sqrt_pd as sqrt, _mm256_sub_pd as sub, _mm256_xor_pd as xor,
     };
     use tiles::{get, put};
     // `blend(a, b, m)`: `b` where `m`, else `a` (`if m { b } else { a }`).
@@ -432,12 +434,12 @@ fn update_lanes<const N: usize, const R: usize>(
     let take = div(w, w_new);
     let mut z = [zero; N];
     for i in 0..N {
-        let x0 = add(mul(keep, get(&st.x0[i])), mul(take, xv[i]));
+        let x0 = fma(take, xv[i], mul(keep, get(&st.x0[i])));
         put(&mut st.x0[i], x0);
         z[i] = sub(xv[i], x0);
     }
     at.store_centre(st);
-    let beta0 = add(mul(keep, get(&st.beta0)), mul(take, yv));
+    let beta0 = fma(take, yv, mul(keep, get(&st.beta0)));
     put(&mut st.beta0, beta0);
     put(&mut st.w_sum, w_new);
     let n_data = add(mul(lam, get(&st.n_data)), one);
@@ -455,32 +457,32 @@ fn update_lanes<const N: usize, const R: usize>(
         let wres = mul(w, res);
         let (mut norm2, mut zu) = (zero, zero);
         for i in 0..N {
-            let ui = add(mul(lam, get(&pj.u[i])), mul(wres, z[i]));
+            let ui = fma(wres, z[i], mul(lam, get(&pj.u[i])));
             put(&mut pj.u[i], ui);
-            norm2 = add(norm2, mul(ui, ui));
-            zu = add(zu, mul(z[i], ui));
+            norm2 = fma(ui, ui, norm2);
+            zu = fma(z[i], ui, zu);
         }
         let u_norm = sqrt(norm2);
         put(&mut pj.u_norm, u_norm);
         let s = and(div(zu, u_norm), cmp::<_CMP_GT_OQ>(u_norm, zero));
         let ws = mul(w, s);
-        let ss = add(mul(lam, get(&pj.ss)), mul(ws, s));
+        let ss = fma(ws, s, mul(lam, get(&pj.ss)));
         put(&mut pj.ss, ss);
-        let sr = add(mul(lam, get(&pj.sr)), mul(ws, res));
+        let sr = fma(ws, res, mul(lam, get(&pj.sr)));
         put(&mut pj.sr, sr);
         let inv_ss = div(one, ss);
         inv_ss_at[r] = inv_ss;
         let beta = mul(sr, inv_ss);
         put(&mut pj.beta, beta);
-        let res_next = sub(res, mul(s, beta));
-        let sse = add(mul(lam, get(&pj.sse)), mul(mul(w, res_next), res_next));
+        let res_next = fnma(s, beta, res);
+        let sse = fma(mul(w, res_next), res_next, mul(lam, get(&pj.sse)));
         put(&mut pj.sse, sse);
         for i in 0..N {
-            let szi = add(mul(lam, get(&pj.sz[i])), mul(ws, z[i]));
+            let szi = fma(ws, z[i], mul(lam, get(&pj.sz[i])));
             put(&mut pj.sz[i], szi);
             let pi = mul(szi, inv_ss);
             put(&mut pj.p[i], pi);
-            z[i] = sub(z[i], mul(s, pi));
+            z[i] = fnma(s, pi, z[i]);
         }
         let w_sum = add(mul(lam, get(&pj.w_sum)), w);
         put(&mut pj.w_sum, w_sum);
@@ -526,7 +528,7 @@ fn update_lanes<const N: usize, const R: usize>(
         let (h_old, r_old) = (get(&pj.h), get(&pj.r));
         let w_e_cv = mul(w, e_cv);
         let stat_w = add(mul(lam, stat_w_old), w);
-        let e_new = add(mul(lam, e_old), mul(w_e_cv, e_cv));
+        let e_new = fma(w_e_cv, e_cv, mul(lam, e_old));
         let h_new = add(mul(lam, h_old), div(mul(w_e_cv, s), one_minus));
         let wws = mul(mul(mul(w, w), s), s);
         let r_new = add(mul(lam, r_old), div(mul(mul(wws, e_cv), e_cv), one_minus));
@@ -540,8 +542,8 @@ fn update_lanes<const N: usize, const R: usize>(
         }
         if r + 1 == R {
             let (e2_old, e_cv2_old) = (get(&st.sum_e2), get(&st.sum_e_cv2));
-            let sum_e2 = add(mul(lam, e2_old), mul(mul(w, e), e));
-            let sum_e_cv2 = add(mul(lam, e_cv2_old), mul(w_e_cv, e_cv));
+            let sum_e2 = fma(mul(w, e), e, mul(lam, e2_old));
+            let sum_e_cv2 = fma(w_e_cv, e_cv, mul(lam, e_cv2_old));
             put(&mut st.next_sum_e2, blend(sum_e2, e2_old, skip));
             put(&mut st.next_sum_e_cv2, blend(sum_e_cv2, e_cv2_old, skip));
         }
@@ -588,7 +590,7 @@ fn update_lanes<const N: usize, const R: usize>(
         let dx = sub(xv[i], get(&st.c[i]));
         let dq = mul(mul(mul(two, mi), dx), dx);
         let dw = mul(dw_dq, dq);
-        let g = mul(transient, add(mul(dj_acc, dw), mul(mul(mul(pen4, mi), mi), mi)));
+        let g = mul(transient, fma(dj_acc, dw, mul(mul(mul(pen4, mi), mi), mi)));
         // `diagonal_limit`: `max_step.min(0.3·|m|)`, `f64::min` skipping a NaN `0.3·|m|`.
         let limit = min(mul(rel, andnot(sign, mi)), max_step);
         let alpha = get(&st.alpha[i]);
