@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Reproduces the LWPR figures reported on issue 2 (accuracy, fields, speed). Long: run on
 # a quiet machine. Usage: [SEEDS="6 7 8 9 10"] scripts/lwpr-figures.sh [section...]
-# (sections: cross, arm, latency; SEEDS, default 1-5, are the seeds of the "ref" rows)
+# (sections: cross, arm, latency; SEEDS, default 1-5, are the seeds of the "ref" rows).
+# LWL=path runs that binary instead of building this checkout (to set two builds' rows
+# side by side).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release -q -p lwl-cli
-LWL=./target/release/lwl
+if [ -z "${LWL:-}" ]; then
+  cargo build --release -q -p lwl-cli
+  LWL=./target/release/lwl
+fi
 D=../shared/data
 summary() { python3 -c "
 import json,sys
