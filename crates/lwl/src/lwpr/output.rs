@@ -577,7 +577,7 @@ impl OutputModel {
                     continue;
                 }
             }
-            if let Some(fit) = update_field_fma(self, d, k, q, w, yn, p, s) {
+            if let Some(fit) = update_field(self, d, k, q, w, yn, p, s) {
                 sw += w;
                 swy += w * fit;
             }
@@ -613,38 +613,9 @@ impl OutputModel {
         (if sw > 0.0 { swy / sw } else { 0.0 }, confined)
     }
 
-    /// One active field's update by the per-field code: regression, metric, projections,
-    /// λ; returns the prediction `y − res` of the updated field if it is trustworthy.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
-    fn update_field<D: Dim>(
-        &mut self,
-        d: D,
-        k: usize,
-        q: f64,
-        w: f64,
-        yn: f64,
-        p: &LwprParams,
-        s: &mut UpdateScratch,
-    ) -> Option<f64> {
-        let n = d.n();
-        let f = &mut self.fields[k];
-        let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
-        for i in 0..n {
-            dx[i] = xn[i] - c[i];
-        }
-        f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
-        let fit = f.trustworthy.then(|| yn - s.trace.res[f.n_used()]);
-        f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
-        f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
-        f.anneal_lambda(p.tau_lambda, p.final_lambda);
-        self.field_changed(d, p.diag_only, k);
-        fit
-    }
-
     /// Updates the fields of `batch` at once (`lane_update.rs`), then, field by field in
     /// order, the blend sums `(Σw, Σwy)`, projections and screening copies, as
-    /// [`OutputModel::update_field`] would; empties the batch.
+    /// [`update_field`] would; empties the batch.
     #[inline(always)]
     fn flush_batch<D: Dim>(
         &mut self,
@@ -669,7 +640,7 @@ impl OutputModel {
         if !update_batch(&mut self.fields, b, d.n(), &s.xn, yn, p, &mut fit) {
             // No kernel (1-n projections with n ≤ 4, AVX and FMA).
             for l in 0..b.len {
-                if let Some(fit) = update_field_fma(self, d, b.k[l], b.q[l], b.w[l], yn, p, s) {
+                if let Some(fit) = update_field(self, d, b.k[l], b.q[l], b.w[l], yn, p, s) {
                     *sw += b.w[l];
                     *swy += b.w[l] * fit;
                 }
@@ -753,12 +724,15 @@ fn write_lane(blocks: &mut [f64], rows: &[f64], n: usize, k: usize) {
     }
 }
 
-/// [`OutputModel::update_field`], compiled for FMA as well and picked at run time: the
-/// per-field code's `f64::mul_add`s (the lane kernel's fused pairs) are then one instruction
-/// each instead of a call, with the same bits.
+/// One active field's update by the per-field code: regression, metric, projections,
+/// λ; returns the prediction `y − res` of the updated field if it is trustworthy.
+///
+/// Compiled for FMA as well and picked at run time: the per-field code's `f64::mul_add`s
+/// (the lane kernel's fused pairs) are then one instruction each instead of a call, with the
+/// same bits.
 #[multiversion(targets("x86_64+avx2+fma"))]
 #[allow(clippy::too_many_arguments)] // the dimension besides the update's inputs
-fn update_field_fma<D: Dim>(
+fn update_field<D: Dim>(
     out: &mut OutputModel,
     d: D,
     k: usize,
@@ -768,7 +742,19 @@ fn update_field_fma<D: Dim>(
     p: &LwprParams,
     s: &mut UpdateScratch,
 ) -> Option<f64> {
-    out.update_field(d, k, q, w, yn, p, s)
+    let n = d.n();
+    let f = &mut out.fields[k];
+    let (dx, xn, c) = (&mut s.dx[..n], &s.xn[..n], &f.c[..n]);
+    for i in 0..n {
+        dx[i] = xn[i] - c[i];
+    }
+    f.update_regression_in(d, &s.xn, yn, w, p.direction_terms, &mut s.trace);
+    let fit = f.trustworthy.then(|| yn - s.trace.res[f.n_used()]);
+    f.update_metric_in(d, w, q, &s.dx, p, &s.trace, &mut s.metric);
+    f.maybe_add_projection(p.max_projections, p.add_threshold, p.init_s2);
+    f.anneal_lambda(p.tau_lambda, p.final_lambda);
+    out.field_changed(d, p.diag_only, k);
+    fit
 }
 
 /// The body of [`OutputModel::blend_with`], compiled for AVX-512, AVX2 and AVX as well and picked at
